@@ -1,0 +1,73 @@
+"""Every dolfinx call whose spelling differs between 0.5.2 (Debian 12) and 0.9 (Debian 13).
+
+The rest of fegran imports these names and nothing version-specific from
+dolfinx.  Keep this module small: one function per difference.
+"""
+from __future__ import annotations
+
+import numpy as np
+import dolfinx
+import dolfinx.fem
+import dolfinx.geometry
+import dolfinx.mesh
+
+DOLFINX_VERSION = tuple(int(p) for p in dolfinx.__version__.split(".")[:2])
+OLD = DOLFINX_VERSION < (0, 7)
+
+
+def function_space(mesh, degree: int = 1, family: str = "Lagrange"):
+    """Scalar Lagrange space (0.5: ``FunctionSpace(mesh, ("CG", p))``; 0.9: ``functionspace``)."""
+    if OLD:
+        return dolfinx.fem.FunctionSpace(mesh, (family, degree))
+    return dolfinx.fem.functionspace(mesh, (family, degree))
+
+
+def petsc_vec(u):
+    """The PETSc Vec behind a Function (0.5: ``u.vector``; 0.9: ``u.x.petsc_vec``)."""
+    return u.vector if OLD else u.x.petsc_vec
+
+
+def interpolation_points(V):
+    """Reference interpolation points of V's element (a method in 0.5, a property later)."""
+    ip = V.element.interpolation_points
+    return ip() if callable(ip) else ip
+
+
+def expression(expr, V):
+    """A dolfinx Expression of ``expr`` at V's interpolation points."""
+    return dolfinx.fem.Expression(expr, interpolation_points(V))
+
+
+def eval_at_points(u, points: np.ndarray) -> np.ndarray:
+    """Evaluate ``u`` at physical ``points`` (shape (n, 3)) that this rank owns.
+
+    Returns values with NaN where the point is not on this rank; callers
+    reduce over ranks (e.g. with ``np.fmax`` after replacing NaN).
+    """
+    mesh = u.function_space.mesh
+    tdim = mesh.topology.dim
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    if OLD:
+        tree = dolfinx.geometry.BoundingBoxTree(mesh, tdim)
+        cand = dolfinx.geometry.compute_collisions(tree, points)
+    else:
+        tree = dolfinx.geometry.bb_tree(mesh, tdim)
+        cand = dolfinx.geometry.compute_collisions_points(tree, points)
+    cells = dolfinx.geometry.compute_colliding_cells(mesh, cand, points)
+    out = np.full(points.shape[0], np.nan)
+    size_local = mesh.topology.index_map(tdim).size_local
+    for i in range(points.shape[0]):
+        c = cells.links(i)
+        c = c[c < size_local] if len(c) else c
+        if len(c):
+            out[i] = u.eval(points[i], c[:1])[0]
+    return out
+
+
+def xdmf_write_function(xdmf, u, t: float = 0.0) -> None:
+    """``XDMFFile.write_function`` (same spelling in 0.5 and 0.9; kept here for one place)."""
+    xdmf.write_function(u, t)
+
+
+def locate_dofs_geometrical(V, marker):
+    return dolfinx.fem.locate_dofs_geometrical(V, marker)

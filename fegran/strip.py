@@ -1,0 +1,143 @@
+r"""The 1D strip state Z(x): the y-independent solution of (F20)-(F60).
+
+.. math::  (F(Z) Z')' = \mathcal{L} Q(Z),\quad Z'(0) = 0,\quad \int_0^1 Z^{-1} dx = f
+
+The wall condition (F40) holds automatically in 1D: integrating the equation,
+``F Z'(1) = L ∫Q dx = L lam H(Z(1))`` with ``lam = ∫Q dx/H(Z(1))``.
+
+Two independent methods:
+
+* :func:`shoot` -- initial-value integration from x = 0 (DOP853, rtol 1e-12)
+  with the mass integral carried as a third unknown, and a Brent root search on
+  ``log(z0 - 1)`` so that ``∫ 1/Z = f``.
+* :func:`solve_strip_fe` -- dolfinx finite elements on an interval graded
+  toward x = 0, unknowns ``z`` and the multiplier ``lam`` (model.md), Newton
+  (module :mod:`fegran.strip_fe`).
+
+Feasible area fractions: ``0 < f < f_max(L)``, where ``f_max`` is the limit
+``z(0) -> 1`` (the cluster touches close packing at the wall x = 0).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Optional
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
+
+from .constitutive import CRSet, get_crs
+from .errors import ParameterError, require_positive
+
+RTOL = 1e-12
+ATOL = 1e-14
+_U_MIN = math.log(1e-12)     # z0 - 1 >= 1e-12 (Grossman: F(1) = 0)
+_U_MAX = math.log(1e8)
+
+
+@dataclass
+class StripState:
+    """A strip state and its diagnostics (all in the scaled variables)."""
+
+    L: float
+    f: float
+    crs: CRSet
+    z0: float                   #: Z(0), the densest point (elastic wall)
+    z1: float                   #: Z(1), at the driving wall
+    int_Q: float                #: ∫_0^1 Q(Z) dx
+    f_max: float                #: sup of feasible f at this L
+    method: str = "shooting"
+    x: np.ndarray = field(default=None, repr=False)
+    Z: np.ndarray = field(default=None, repr=False)
+    _sol: object = field(default=None, repr=False)
+
+    @property
+    def lam(self) -> float:
+        """The multiplier of (F40) in 1D: ``∫Q dx / H(Z(1))``."""
+        return float(self.int_Q / self.crs.H(self.z1))
+
+    def Z_at(self, x) -> np.ndarray:
+        """Z at arbitrary x in [0, 1] (dense output of the integrator, or FE interpolation)."""
+        x = np.asarray(x, dtype=float)
+        if self._sol is not None:
+            return self._sol(x)[0]
+        return np.interp(x, self.x, self.Z)
+
+    def Psi_at(self, x) -> np.ndarray:
+        return self.crs.psi(self.Z_at(x))
+
+    def as_dict(self) -> dict:
+        return {"L": self.L, "f": self.f, "crs": self.crs.name, "z0": self.z0, "z1": self.z1,
+                "int_Q": self.int_Q, "lam": self.lam, "f_max": self.f_max, "method": self.method}
+
+
+def _integrate(crs: CRSet, L: float, z0: float, dense: bool = False):
+    """Integrate ``z' = w/F(z), w' = L Q(z), m' = 1/z`` from x = 0 (w = F z' = psi')."""
+
+    def rhs(x, y):
+        z, w, m = y
+        with np.errstate(invalid="ignore"):   # trial steps below z = 1 give NaN and are rejected
+            _, F, Q, _ = crs.formulas(z, np.sqrt)
+        return [w / F, L * Q, 1.0 / z]
+
+    sol = solve_ivp(rhs, (0.0, 1.0), [z0, 0.0, 0.0], method="DOP853", rtol=RTOL, atol=ATOL,
+                    dense_output=dense)
+    if sol.status != 0 or not np.all(np.isfinite(sol.y[:, -1])):
+        raise RuntimeError(f"strip integration failed at z0 = {z0!r}: {sol.message}")
+    return sol
+
+
+def _z0_min(crs: CRSet) -> float:
+    return 1.0 + math.exp(_U_MIN) if crs.F_vanishes_at_close_packing else 1.0
+
+
+def _mass(crs: CRSet, L: float, z0: float) -> float:
+    return float(_integrate(crs, L, z0).y[2, -1])
+
+
+@lru_cache(maxsize=256)
+def _f_max_cached(crs: CRSet, L: float) -> float:
+    return _mass(crs, L, _z0_min(crs))
+
+
+def f_max(L: float, crs: Optional[CRSet] = None) -> float:
+    """Largest feasible area fraction at this L: the strip with ``Z(0) -> 1``."""
+    L = require_positive("L", L)
+    return _f_max_cached(crs or get_crs(), L)
+
+
+def check_f(L: float, f: float, crs: CRSet) -> float:
+    """Validate ``0 < f < f_max(L)``; raises :class:`ParameterError` naming the range."""
+    fm = f_max(L, crs)
+    f = float(f)
+    if not (0.0 < f < fm):
+        raise ParameterError("f", f, f"in (0, f_max(L)) = (0, {fm:.6g}) for L = {L:g} ({crs.name} CRs)")
+    return f
+
+
+def shoot(L: float, f: float, crs: Optional[CRSet] = None, n_out: int = 401) -> StripState:
+    """The strip state by shooting on ``z0 = Z(0)`` (see module docstring)."""
+    crs = crs or get_crs()
+    L = require_positive("L", L)
+    f = check_f(L, f, crs)
+    zmin = _z0_min(crs)
+    fm = f_max(L, crs)
+
+    def g(u):
+        return _mass(crs, L, max(1.0 + math.exp(u), zmin)) - f
+
+    # Grossman: F(1) = 0, so the bracket starts at z0 - 1 = 1e-12; JR: F(1) > 0, z0 = 1 is admissible
+    u_lo = math.log(zmin - 1.0) if zmin > 1.0 else -40.0
+    u_hi = _U_MAX
+    if g(u_hi) > 0:
+        raise ParameterError("f", f, f"> {f + g(u_hi):.3e} (Z(0) would exceed 1e8)")
+    u = brentq(g, u_lo, u_hi, xtol=1e-14, rtol=4 * np.finfo(float).eps, maxiter=200)
+    z0 = 1.0 + math.exp(u)
+    sol = _integrate(crs, L, z0, dense=True)
+    x = np.linspace(0.0, 1.0, n_out)
+    Z = sol.sol(x)[0]
+    w1 = sol.y[1, -1]
+    return StripState(L=L, f=f, crs=crs, z0=z0, z1=float(sol.y[0, -1]), int_Q=float(w1 / L),
+                      f_max=fm, method="shooting", x=x, Z=Z, _sol=sol.sol)
