@@ -1,0 +1,125 @@
+"""The ``fegran`` command.  Each topic registers its subcommands from its own module.
+
+Contract for every subcommand: ``--crs grossman|jr`` and ``--a``; ``--json`` prints
+exactly one JSON object on stdout (rank 0 only under MPI), logs go to stderr;
+bad parameters exit with code 2 and a message naming the parameter and its
+allowed range, leaving nothing half-written on disk.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import logging
+import math
+import sys
+from typing import Callable, List, Optional
+
+import numpy as np
+
+# Topic modules; each defines ``register(subparsers)``.
+_TOPICS = ["fegran.cli.strip", "fegran.cli.steady", "fegran.cli.wnl", "fegran.cli.evolve",
+           "fegran.cli.reproduce"]
+
+log = logging.getLogger("fegran")
+
+
+def add_common(p: argparse.ArgumentParser, L: bool = True, f: bool = True) -> None:
+    """Options shared by the physics subcommands."""
+    if L:
+        p.add_argument("--L", type=float, default=12500.0, help="the paper's coefficient L (default 1.25e4); "
+                       "with --crs jr it is converted to the JR coefficient of the same physical box")
+    if f:
+        p.add_argument("--f", type=float, default=0.0378, help="area fraction f, in (0, f_max(L))")
+    p.add_argument("--crs", choices=["grossman", "jr"], default="grossman", help="constitutive relations")
+    p.add_argument("--a", type=float, default=None, help="Grossman free-volume constant a (default 1-sqrt(3/8))")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.add_argument("-v", "--verbose", action="store_true", help="debug logging on stderr")
+
+
+def crs_and_L(args):
+    """The CR set of ``--crs/--a`` and its scaled coefficient for the paper's ``--L``."""
+    from ..constitutive import A_GROSSMAN, get_crs
+    from ..errors import ParameterError, require_positive
+
+    a = A_GROSSMAN if args.a is None else args.a
+    if args.crs == "grossman" and not (0.0 <= a < 1.0):
+        raise ParameterError("a", a, "in [0, 1)")
+    crs = get_crs(args.crs, a)
+    L = require_positive("L", getattr(args, "L", 12500.0))
+    return crs, crs.convert_L(L)
+
+
+def _clean(o):
+    """JSON-safe copy: numpy to Python, non-finite floats to null."""
+    if isinstance(o, dict):
+        return {str(k): _clean(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_clean(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return _clean(o.tolist())
+    if isinstance(o, (np.floating, float)):
+        v = float(o)
+        return v if math.isfinite(v) else None
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, np.bool_):
+        return bool(o)
+    return o
+
+
+def _rank() -> int:
+    try:
+        from mpi4py import MPI
+        return MPI.COMM_WORLD.rank
+    except Exception:  # pragma: no cover
+        return 0
+
+
+def emit(args, result: dict, human: Optional[Callable[[dict], str]] = None) -> None:
+    """Print the result: one JSON object with ``--json``, else a short human summary (rank 0)."""
+    if _rank() != 0:
+        return
+    if getattr(args, "json", False):
+        sys.stdout.write(json.dumps(_clean(result)) + "\n")
+    else:
+        if human is not None:
+            sys.stdout.write(human(result) + "\n")
+        else:
+            for k, v in _clean(result).items():
+                if not isinstance(v, (list, dict)):
+                    sys.stdout.write(f"{k:>20s} = {v}\n")
+    sys.stdout.flush()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="fegran", description=__doc__.splitlines()[0])
+    from .. import __version__
+    p.add_argument("--version", action="version", version=f"fegran {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name in _TOPICS:
+        try:
+            mod = importlib.import_module(name)
+        except ModuleNotFoundError as e:
+            if e.name == name:      # topic not written yet
+                continue
+            raise
+        mod.register(sub)
+    return p
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    from ..errors import ConvergenceError, ParameterError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(stream=sys.stderr, level=logging.DEBUG if getattr(args, "verbose", False) else logging.INFO,
+                        format="fegran: %(message)s")
+    try:
+        return int(args.func(args) or 0)
+    except ParameterError as e:
+        parser.exit(2, f"fegran {args.command}: error: {e}\n")
+    except ConvergenceError as e:
+        sys.stderr.write(f"fegran {args.command}: not converged: {e}\n")
+        return 3
