@@ -113,7 +113,7 @@ def check_f(L: float, f: float, crs: CRSet) -> float:
     fm = f_max(L, crs)
     f = float(f)
     if not (0.0 < f < fm):
-        raise ParameterError("f", f, f"in (0, f_max(L)) = (0, {fm:.6g}) for L = {L:g} ({crs.name} CRs)")
+        raise ParameterError("f", f, f"in (0, f_max(L)) = (0, {fm:.6g}) at the {crs.name} coefficient L = {L:g}")
     return f
 
 

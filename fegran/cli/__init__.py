@@ -43,7 +43,9 @@ def crs_and_L(args):
     from ..errors import ParameterError, require_positive
 
     a = A_GROSSMAN if args.a is None else args.a
-    if args.crs == "grossman" and not (0.0 <= a < 1.0):
+    if args.crs != "grossman" and args.a is not None:
+        raise ParameterError("a", args.a, "unset with --crs jr (a is the Grossman free-volume constant)")
+    if not (0.0 <= a < 1.0):
         raise ParameterError("a", a, "in [0, 1)")
     crs = get_crs(args.crs, a)
     L = require_positive("L", getattr(args, "L", 12500.0))
@@ -114,8 +116,12 @@ def main(argv: Optional[List[str]] = None) -> int:
 
     parser = build_parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(stream=sys.stderr, level=logging.DEBUG if getattr(args, "verbose", False) else logging.INFO,
-                        format="fegran: %(message)s")
+    # only fegran's own logger: ffcx/JIT chatter stays quiet unless --verbose
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("fegran: %(message)s"))
+    log.addHandler(handler)
+    log.setLevel(logging.DEBUG if getattr(args, "verbose", False) else logging.INFO)
+    log.propagate = False
     try:
         return int(args.func(args) or 0)
     except ParameterError as e:
