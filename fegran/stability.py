@@ -37,7 +37,7 @@ import logging
 import math
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Optional, Tuple
+from typing import List, Optional, Tuple
 
 import numpy as np
 import ufl
@@ -420,3 +420,33 @@ def marginal_curve(L: float, crs: Optional[CRSet] = None, n: int = 40,
     with np.errstate(invalid="ignore", divide="ignore"):
         dc = np.where(sm < 0, np.pi / np.sqrt(np.abs(sm)), np.nan)
     return MarginalCurve(L=L, crs=crs, f1=f1, f2=f2, f=fs, delta_c=dc, sigma_min=sm, f_max=fm)
+
+
+def delta_c_crossings(L: float, target: float, crs: Optional[CRSet] = None,
+                      curve: Optional[MarginalCurve] = None, **fe) -> List[float]:
+    """Area fractions where ``Delta_c(f) = target``, one on each side of the curve's minimum.
+
+    ``Delta_c = target`` is ``sigma_min(f) = -(pi/target)^2``; Brent's method on
+    each monotone side of the sampled curve.  Used for the matched point ``f*``
+    of model.md (``Delta_c(f*) = 1.28``, the paper's value at its showcase
+    point).  Returns ``[]`` when ``target`` is below the curve's minimum.
+    """
+    crs = crs or get_crs()
+    curve = curve if curve is not None else marginal_curve(L, crs, **fe)
+    if not len(curve.f):
+        return []
+    s_t = -(math.pi / float(target)) ** 2
+    g = lambda x: sigma_min(L, x, crs, **fe) - s_t  # noqa: E731
+    i = int(np.nanargmin(curve.delta_c))
+    if curve.delta_c[i] > target:
+        return []
+    roots = []
+    left = np.flatnonzero(curve.delta_c[:i] > target)
+    if len(left):
+        j = left[-1]
+        roots.append(brentq(g, curve.f[j], curve.f[j + 1], xtol=1e-13, rtol=1e-12))
+    right = np.flatnonzero(curve.delta_c[i:] > target)
+    if len(right):
+        j = i + right[0]
+        roots.append(brentq(g, curve.f[j - 1], curve.f[j], xtol=1e-13, rtol=1e-12))
+    return [float(r) for r in roots]
