@@ -122,8 +122,46 @@ def stage_marginal(ctx: Context) -> dict:
     return out
 
 
+def stage_wnl(ctx: Context) -> dict:
+    """Fig. 1 (right): B(f), its zeros (sub/supercritical intervals) and B at the matched f*, both CR sets.
+
+    The supercritical matched point ``f_star`` (B > 0 there) is the one the
+    later stages use; it is selected here from fegran's own numbers.
+    """
+    from .constitutive import get_crs
+    from .figures_wnl import plot_wnl_curve
+    from .wnl import B_curve, wnl_coefficients
+
+    out = {}
+    for name in ("grossman", "jr"):
+        crs = get_crs(name)
+        m = ctx.results["marginal"][name]
+        L = m["L"]
+        curve = B_curve(L, crs, n=int(ctx.settings["curve_n"]) + 1, interval=(m["f1"], m["f2"]))
+        at = {}
+        for fs in m["f_star"]:
+            w = wnl_coefficients(L, fs, crs, method="chebyshev")
+            at[f"{fs:.6g}"] = {"f": fs, "B": w.B, "C": w.C, "delta_c": w.delta_c, "bifurcation": w.bifurcation,
+                               "yc_coefficient": w.yc_coefficient}
+        sup = [v for v in at.values() if v["B"] > 0]
+        paper = None
+        if m["unstable_paper_f"]:
+            w = wnl_coefficients(L, F_PAPER, crs, method="chebyshev")
+            paper = {"B": w.B, "C": w.C, "delta_c": w.delta_c, "bifurcation": w.bifurcation,
+                     "yc_coefficient": w.yc_coefficient}
+        png = plot_wnl_curve(curve, str(ctx.fig(f"fig1_{name}.png")), f_mark=F_PAPER, f_star=m["f_star"],
+                             title=f"Fig. 1: L = {L:.6g} ({name} CRs; paper's L = {L_PAPER:g}); "
+                                   "green: supercritical (B > 0)")
+        out[name] = {"f": curve.f, "B": curve.B, "delta_c": curve.delta_c, "zeros": curve.zeros,
+                     "supercritical": curve.supercritical, "subcritical": curve.subcritical,
+                     "at_f_star": at, "f_star_supercritical": sup[0]["f"] if sup else None,
+                     "at_paper_f": paper, "png": png}
+    return out
+
+
 STAGES: List[Stage] = [
     Stage("marginal", stage_marginal, ["curve_n", "cells"], title="Marginal stability (Fig. 1, left)"),
+    Stage("wnl", stage_wnl, ["curve_n"], needs=["marginal"], title="Fig. 1: Delta_c(f) and B(f)"),
 ]
 
 
@@ -159,6 +197,23 @@ def write_report(ctx: Context) -> Path:
                      f"({_fmt(g['f1'])}, {_fmt(g['f2'])}) | ({_fmt(j['f1'])}, {_fmt(j['f2'])}) |")
         lines.append(f"| matched f* with Delta_c(f*) = {DELTA_C_PAPER} | – | "
                      f"{', '.join(_fmt(x) for x in g['f_star'])} | {', '.join(_fmt(x) for x in j['f_star'])} |")
+    w = r.get("wnl")
+    if w:
+        g, j = w["grossman"], w["jr"]
+
+        def iv(lst):
+            return ", ".join(f"({_fmt(a)}, {_fmt(b)})" for a, b in lst) or "–"
+
+        def pf(x):
+            return "– (strip stable)" if x is None else f"{x['bifurcation']}, B = {_fmt(x['B'])}"
+
+        lines.append(f"| supercritical f-intervals (B > 0) | inner part of (f1, f2) | {iv(g['supercritical'])} | "
+                     f"{iv(j['supercritical'])} |")
+        lines.append(f"| subcritical f-intervals (B < 0) | near f1 and f2 | {iv(g['subcritical'])} | "
+                     f"{iv(j['subcritical'])} |")
+        lines.append(f"| bifurcation at f = {F_PAPER} | supercritical | {pf(g['at_paper_f'])} | {pf(j['at_paper_f'])} |")
+        lines.append(f"| supercritical matched f* (used below) | – | {_fmt(g['f_star_supercritical'])} | "
+                     f"{_fmt(j['f_star_supercritical'])} |")
     lines += ["", "## The known fidelity gap", "",
               "With the Grossman constitutive relations as reconstructed in `model.md`, the strip state at the "
               "paper's showcase point is linearly stable (f = 0.0378 lies above the upper end f2 of the "
