@@ -71,3 +71,44 @@ def xdmf_write_function(xdmf, u, t: float = 0.0) -> None:
 
 def locate_dofs_geometrical(V, marker):
     return dolfinx.fem.locate_dofs_geometrical(V, marker)
+
+
+# -- used by fegran.evolve and fegran.figures_evolve --------------------------
+def mixed_lagrange_space(mesh, n: int, degree: int = 1):
+    """Mixed space of ``n`` scalar Lagrange fields of one degree.
+
+    0.5: ``FunctionSpace(mesh, ufl.MixedElement([...]))``; 0.9:
+    ``functionspace(mesh, basix.ufl.mixed_element([...]))``.
+    """
+    if OLD:
+        import ufl
+        el = ufl.FiniteElement("Lagrange", mesh.ufl_cell(), degree)
+        return dolfinx.fem.FunctionSpace(mesh, ufl.MixedElement([el] * n))
+    import basix.ufl
+    el = basix.ufl.element("Lagrange", mesh.basix_cell(), degree)
+    return dolfinx.fem.functionspace(mesh, basix.ufl.mixed_element([el] * n))
+
+
+def vtk_mesh(V):
+    """``(topology, cell_types, geometry)`` of V for pyvista (0.5: ``create_vtk_mesh``; 0.9: ``vtk_mesh``)."""
+    import dolfinx.plot
+    if OLD:
+        return dolfinx.plot.create_vtk_mesh(V)
+    return dolfinx.plot.vtk_mesh(V)
+
+
+# -- used by fegran.solver ----------------------------------------------------
+def sparsity_graph(a):
+    """Finalised sparsity pattern of the compiled bilinear form ``a``: ``(offsets, columns)``.
+
+    Rows are the local (owned, then ghost) dofs, columns local indices of the
+    column index map (``< size_local`` means owned).  0.5: ``sp.assemble()``
+    and an AdjacencyList; 0.7+: ``sp.finalize()`` and a tuple ``(edges, offsets)``.
+    """
+    sp = dolfinx.fem.create_sparsity_pattern(a)
+    (sp.finalize if hasattr(sp, "finalize") else sp.assemble)()
+    g = sp.graph
+    if hasattr(g, "offsets"):
+        return np.array(g.offsets), np.array(g.array)
+    edges, offsets = g
+    return np.array(offsets), np.array(edges)
