@@ -42,6 +42,7 @@ import dolfinx.fem
 import dolfinx.io
 
 from ._dolfinx_compat import function_space, xdmf_write_function
+from .jsonutil import jsonable as _jsonable
 
 PathLike = Union[str, os.PathLike]
 
@@ -78,26 +79,6 @@ def atomic_path(path: PathLike, comm: Optional[MPI.Comm] = None) -> Iterator[Pat
                 os.replace(tmp, path)
             elif os.path.exists(tmp):
                 os.remove(tmp)
-
-
-def _jsonable(o: Any) -> Any:
-    """numpy -> Python, non-finite floats -> None (strict JSON has no NaN)."""
-    if isinstance(o, dict):
-        return {str(k): _jsonable(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_jsonable(v) for v in o]
-    if isinstance(o, np.ndarray):
-        return _jsonable(o.tolist())
-    if isinstance(o, (float, np.floating)):
-        v = float(o)
-        return v if math.isfinite(v) else None
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.bool_):
-        return bool(o)
-    if isinstance(o, Path):
-        return str(o)
-    return o
 
 
 def write_json(path: PathLike, obj: Any, comm: Optional[MPI.Comm] = None) -> Path:

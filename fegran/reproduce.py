@@ -27,6 +27,8 @@ from typing import Callable, Dict, List, Optional
 
 import numpy as np
 
+from .jsonutil import jsonable as _to_json, write_json_atomic
+
 log = logging.getLogger("fegran")
 
 L_PAPER = 1.25e4
@@ -40,33 +42,6 @@ SETTINGS: Dict[str, Dict[str, object]] = {
     "full": {"curve_n": 60, "cells": 400, "nx": 96, "ny": 64, "evolve_nx": 64, "evolve_ny": 64,
              "evolve_t_end": 2000.0, "coarsen_t_end": 8000.0},
 }
-
-
-def _to_json(o):
-    if isinstance(o, dict):
-        return {str(k): _to_json(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_to_json(v) for v in o]
-    if isinstance(o, np.ndarray):
-        return _to_json(o.tolist())
-    if isinstance(o, (np.floating, float)):
-        v = float(o)
-        return v if np.isfinite(v) else None
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, (np.bool_,)):
-        return bool(o)
-    if isinstance(o, Path):
-        return str(o)
-    return o
-
-
-def write_json_atomic(path: Path, data: dict) -> None:
-    """Write JSON through a temporary file and a rename: never half-written."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + f".tmp{os.getpid()}")
-    tmp.write_text(json.dumps(_to_json(data), indent=1))
-    os.replace(tmp, path)
 
 
 @dataclass

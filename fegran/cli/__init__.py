@@ -9,16 +9,16 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import logging
-import math
 import sys
 from typing import Callable, List, Optional
 
-import numpy as np
+from ..jsonutil import dumps, jsonable
+
+_clean = jsonable   # the name the topic modules use
 
 # Topic modules; each defines ``register(subparsers)``.
-_TOPICS = ["fegran.cli.strip", "fegran.cli.steady", "fegran.cli.wnl", "fegran.cli.evolve",
+_TOPICS = ["fegran.cli.strip", "fegran.cli.steady", "fegran.cli.continue_", "fegran.cli.wnl", "fegran.cli.evolve",
            "fegran.cli.reproduce"]
 
 log = logging.getLogger("fegran")
@@ -52,24 +52,6 @@ def crs_and_L(args):
     return crs, crs.convert_L(L)
 
 
-def _clean(o):
-    """JSON-safe copy: numpy to Python, non-finite floats to null."""
-    if isinstance(o, dict):
-        return {str(k): _clean(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_clean(v) for v in o]
-    if isinstance(o, np.ndarray):
-        return _clean(o.tolist())
-    if isinstance(o, (np.floating, float)):
-        v = float(o)
-        return v if math.isfinite(v) else None
-    if isinstance(o, (np.integer,)):
-        return int(o)
-    if isinstance(o, np.bool_):
-        return bool(o)
-    return o
-
-
 def _rank() -> int:
     try:
         from mpi4py import MPI
@@ -83,12 +65,12 @@ def emit(args, result: dict, human: Optional[Callable[[dict], str]] = None) -> N
     if _rank() != 0:
         return
     if getattr(args, "json", False):
-        sys.stdout.write(json.dumps(_clean(result)) + "\n")
+        sys.stdout.write(dumps(result) + "\n")
     else:
         if human is not None:
             sys.stdout.write(human(result) + "\n")
         else:
-            for k, v in _clean(result).items():
+            for k, v in jsonable(result).items():
                 if not isinstance(v, (list, dict)):
                     sys.stdout.write(f"{k:>20s} = {v}\n")
     sys.stdout.flush()
