@@ -17,6 +17,7 @@ supercritical, and with the Jenkins-Richman CRs for the same physical box.
 from __future__ import annotations
 
 import hashlib
+import math
 import json
 import logging
 import os
@@ -37,7 +38,7 @@ DELTA_C_PAPER = 1.28
 
 #: resolution and run-length settings; "quick" must finish in minutes on 2 cores
 SETTINGS: Dict[str, Dict[str, object]] = {
-    "quick": {"curve_n": 24, "cells": 160, "nx": 40, "ny": 24, "evolve_nx": 32, "evolve_ny": 24,
+    "quick": {"curve_n": 24, "cells": 160, "nx": 32, "ny": 16, "evolve_nx": 32, "evolve_ny": 24,
               "evolve_t_end": 60.0, "coarsen_t_end": 200.0},
     "full": {"curve_n": 60, "cells": 400, "nx": 96, "ny": 64, "evolve_nx": 64, "evolve_ny": 64,
              "evolve_t_end": 2000.0, "coarsen_t_end": 8000.0},
@@ -104,7 +105,7 @@ def stage_wnl(ctx: Context) -> dict:
     later stages use; it is selected here from fegran's own numbers.
     """
     from .constitutive import get_crs
-    from .figures_wnl import plot_wnl_curve
+    from .figures import plot_wnl_curve
     from .wnl import B_curve, wnl_coefficients
 
     out = {}
@@ -134,9 +135,157 @@ def stage_wnl(ctx: Context) -> dict:
     return out
 
 
+def _cases(ctx: Context) -> List[dict]:
+    """The (CR set, f) pairs of the 2D experiments: the supercritical matched f* (Grossman),
+    the paper's f with JR (unstable and supercritical there), and the paper's f with Grossman
+    (strip stable: the honest negative result)."""
+    w = ctx.results["wnl"]
+    m = ctx.results["marginal"]
+    cases = []
+    fs = w["grossman"]["f_star_supercritical"]
+    if fs is not None:
+        cases.append({"key": "grossman_fstar", "crs": "grossman", "f": fs, "delta_c": DELTA_C_PAPER,
+                      "label": f"Grossman, matched f* = {fs:.5g}"})
+    if m["jr"]["unstable_paper_f"]:
+        cases.append({"key": "jr_paper", "crs": "jr", "f": F_PAPER, "delta_c": m["jr"]["delta_c_paper_f"],
+                      "label": f"JR, paper's f = {F_PAPER}"})
+    if m["grossman"]["unstable_paper_f"]:
+        cases.append({"key": "grossman_paper", "crs": "grossman", "f": F_PAPER,
+                      "delta_c": m["grossman"]["delta_c_paper_f"], "label": f"Grossman, paper's f = {F_PAPER}"})
+    return cases
+
+
+FIG2_DELTAS = (1.2, 1.3, 3.0)
+
+
+def stage_steady(ctx: Context) -> dict:
+    """Fig. 2 (steady-solver side) and Fig. 3 (2D branch): continuation through the pitchfork.
+
+    For each case: the strip branch from 0.9 Delta_c, the pitchfork, the +Yc
+    branch to Delta = 3 (stability of every point), and the steady states at
+    the paper's Delta = 1.2, 1.3, 3.0 written as XDMF and PNG.  At the
+    paper's (L, f) with the Grossman CRs the strip is stable: the 2D solve
+    from strip + mode at Delta = 3 falls back to the strip, which is reported.
+    """
+    from .constitutive import get_crs
+    from .continuation import DeltaContinuation
+    from .figures import plot_bifurcation_curve
+    from .figures_fields import density_png
+    from .io import write_state
+    from .problem2d import SteadyProblem
+    from .solver import SteadySolver
+    from .stability2d import LinearStability
+
+    nx, ny = int(ctx.settings["nx"]), int(ctx.settings["ny"])
+    out = {"cases": {}}
+    for case in _cases(ctx) + [{"key": "grossman_paper_stable", "crs": "grossman", "f": F_PAPER, "delta_c": None,
+                                "label": f"Grossman, paper's f = {F_PAPER} (strip stable)"}]:
+        if case["key"] == "grossman_paper_stable" and ctx.results["marginal"]["grossman"]["unstable_paper_f"]:
+            continue
+        crs = get_crs(case["crs"])
+        L = crs.convert_L(L_PAPER)
+        res_case = {"label": case["label"], "crs": case["crs"], "f": case["f"], "L": L, "states": {}}
+        fields_dir = ctx.out / "fields" / case["key"]
+        if case["delta_c"] is None:
+            # stable strip: one 2D solve from a strong perturbation at the largest Delta, and its spectrum
+            prob = SteadyProblem(L, case["f"], 3.0, crs=crs, nx=nx, ny=ny)
+            z0 = prob.strip.z0
+            # the mode is Y(x)/F(Z) cos(pi y/Delta) with Y(0) = 1: this A moves z(0) halfway to 1
+            prob.initial_guess(perturb=0.5 * (z0 - 1.0) * float(crs.F(z0)))
+            SteadySolver(prob).solve()
+            sp = LinearStability(prob).solve()
+            d = prob.diagnostics()
+            res_case["states"]["3"] = {"delta": 3.0, "Yc": d["Yc"], "z_min": d["z_min"], "stable": sp.stable,
+                                       "xdmf": write_state(fields_dir / "delta3.xdmf", prob)}
+            res_case["states"]["3"]["png"] = density_png(
+                prob, ctx.fig(f"fig2_steady_{case['key']}_delta3.png"),
+                f"steady solver: L = {L:.6g}, f = {case['f']:g}, Delta = 3 ({case['crs']}); strip stable, "
+                f"Yc = {d['Yc']:+.3g}")
+            out["cases"][case["key"]] = res_case
+            continue
+        dc = float(case["delta_c"])
+        # the whole +Yc branch to the largest Delta first: it gives the discrete pitchfork delta_bif,
+        # which (not the 1D Delta_c) decides whether a Delta of Fig. 2 is on the strip or the branch
+        D_max = max(FIG2_DELTAS)
+        for D in sorted(FIG2_DELTAS, reverse=True):
+            prob = SteadyProblem(L, case["f"], 0.9 * dc, crs=crs, nx=nx, ny=ny)
+            d_bif = res_case.get("delta_bif")
+            if d_bif is not None and D <= d_bif:
+                prob.delta = D
+                prob.initial_guess()
+                SteadySolver(prob).solve()
+                stable = LinearStability(prob).solve().stable
+                kind = "strip"
+            else:
+                # the amplitude steps of the branch switch must not jump past D: near the pitchfork
+                # |Yc| ~ c (D/delta_bif - 1)^(1/2) (MT420), so the first |Yc| is a fraction of that
+                yc_first = 0.004
+                if d_bif is not None:
+                    yc_first = min(yc_first, 0.25 * 0.2 * math.sqrt(max(D / d_bif - 1.0, 1e-8)))
+                r = DeltaContinuation(prob, yc_first=yc_first).run(0.9 * dc, D, branches=(+1,))
+                br = r.branches[0] if r.branches else None
+                if br is None or not br.points or abs(br.points[-1].delta - D) > 1e-8:
+                    raise RuntimeError(f"continuation for {case['key']} did not reach Delta = {D} "
+                                       f"(pitchfork at {r.delta_bif})")
+                stable = br.points[-1].stable
+                kind = "branch +"
+                if D == D_max:
+                    res_case["branch"] = [p.as_dict() for p in r.strip.points + br.points]
+                    res_case["delta_bif"] = r.delta_bif
+            d = prob.diagnostics()
+            tag = f"{D:g}".replace(".", "p")
+            st = {"delta": D, "kind": kind, "Yc": d["Yc"], "z_min": d["z_min"], "lam": d["lam"],
+                  "close_packed_area": d.get("close_packed_area"), "stable": stable,
+                  "xdmf": write_state(fields_dir / f"delta{tag}.xdmf", prob)}
+            st["png"] = density_png(prob, ctx.fig(f"fig2_steady_{case['key']}_delta{tag}.png"),
+                                    f"steady solver: L = {L:.6g}, f = {case['f']:.5g}, Delta = {D:g} "
+                                    f"({case['crs']} CRs): {kind}, Yc = {d['Yc']:+.3g}")
+            res_case["states"][tag] = st
+        out["cases"][case["key"]] = res_case
+    return out
+
+
+def stage_fig3(ctx: Context) -> dict:
+    """Fig. 3: Yc(Delta) from MT420 (line), the 2D continuation (points) and the final states of
+    the time-dependent runs (squares, when that stage exists), for each supercritical case."""
+    from .figures import plot_bifurcation_curve
+
+    out = {}
+    for key, case in ctx.results["steady"]["cases"].items():
+        if "branch" not in case:
+            continue
+        w = ctx.results["wnl"][case["crs"]]
+        if case["f"] == F_PAPER:
+            coef = (w["at_paper_f"] or {}).get("yc_coefficient")
+            dc = ctx.results["marginal"][case["crs"]]["delta_c_paper_f"]
+        else:
+            at = min(w["at_f_star"].values(), key=lambda v: abs(v["f"] - case["f"]))
+            coef, dc = at["yc_coefficient"], at["delta_c"]
+        if coef is None:
+            continue
+        pts = [p for p in case["branch"] if p["branch"] != "strip"]
+        series = [([p["delta"] for p in pts], [abs(p["Yc"]) for p in pts], "2D continuation (dolfinx)",
+                   [p.get("stable") for p in pts])]
+        ev = (ctx.results.get("evolve") or {}).get("cases", {}).get(key)
+        if ev:
+            series.append(([r["delta"] for r in ev["runs"]], [abs(r["Yc_final"]) for r in ev["runs"]],
+                           "time-dependent runs, final states"))
+        png = plot_bifurcation_curve(dc, coef, str(ctx.fig(f"fig3_{key}.png")), series=series,
+                                     delta_bif=case.get("delta_bif"), L=case["L"], f=case["f"], crs=case["crs"])
+        # the ratio 2D / MT420 at the branch points closest to threshold
+        eps = [(p["delta"] / case["delta_bif"] - 1.0, abs(p["Yc"])) for p in pts if p["delta"] > case["delta_bif"]]
+        ratio = [(e, y / (coef * e ** 0.5)) for e, y in eps if e > 0][:6]
+        out[key] = {"png": png, "yc_coefficient": coef, "delta_c": dc, "delta_bif": case.get("delta_bif"),
+                    "ratio_2d_over_mt420": ratio}
+    return out
+
+
 STAGES: List[Stage] = [
     Stage("marginal", stage_marginal, ["curve_n", "cells"], title="Marginal stability (Fig. 1, left)"),
     Stage("wnl", stage_wnl, ["curve_n"], needs=["marginal"], title="Fig. 1: Delta_c(f) and B(f)"),
+    Stage("steady", stage_steady, ["nx", "ny"], needs=["marginal", "wnl"],
+          title="Fig. 2 (steady solver) and the 2D branches"),
+    Stage("fig3", stage_fig3, [], needs=["steady", "wnl"], title="Fig. 3: Yc(Delta), MT420 and the 2D branch"),
 ]
 
 
