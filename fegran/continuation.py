@@ -679,6 +679,19 @@ class DeltaContinuation:
             # dDelta/ds along the amplitude steps by differences; a sign change is a fold (Delta
             # is even in Yc at the pitchfork: vertex of Delta = c0 + c1 Yc^2 + c2 Yc^4 through 3 points)
             slope = (x.delta - xs[-2].delta) / step
+            if (x.delta - delta_stop) * np.sign(delta_stop - x_bif.delta) > 0:
+                # the amplitude step went past delta_stop (target close to the pitchfork): land on it
+                # by a natural-parameter solve from the interpolated state, and end the branch there;
+                # tracing on would run away from delta_stop
+                a = (delta_stop - xs[-2].delta) / (x.delta - xs[-2].delta)
+                guess = xs[-2] + a * (x - xs[-2])
+                guess.z = np.maximum(guess.z, 1.0)
+                its = self.solve_natural(delta_stop, guess)
+                self.record(br, s, slope, its, "natural")
+                br.status = "reached delta_stop"
+                br.end_state = self.get_state()
+                br.seconds = time.perf_counter() - t0
+                return br
             pt = self.record(br, s, slope, its, "amplitude")
             if len(br.points) >= 2 and np.sign(slope) != np.sign(br.points[-2].dDelta_ds):
                 u = np.array(ycs[-3:]) ** 2

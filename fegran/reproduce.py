@@ -17,7 +17,6 @@ supercritical, and with the Jenkins-Richman CRs for the same physical box.
 from __future__ import annotations
 
 import hashlib
-import math
 import json
 import logging
 import os
@@ -217,12 +216,7 @@ def stage_steady(ctx: Context) -> dict:
                 stable = LinearStability(prob).solve().stable
                 kind = "strip"
             else:
-                # the amplitude steps of the branch switch must not jump past D: near the pitchfork
-                # |Yc| ~ c (D/delta_bif - 1)^(1/2) (MT420), so the first |Yc| is a fraction of that
-                yc_first = 0.004
-                if d_bif is not None:
-                    yc_first = min(yc_first, 0.25 * 0.2 * math.sqrt(max(D / d_bif - 1.0, 1e-8)))
-                r = DeltaContinuation(prob, yc_first=yc_first).run(0.9 * dc, D, branches=(+1,))
+                r = DeltaContinuation(prob).run(0.9 * dc, D, branches=(+1,))
                 br = r.branches[0] if r.branches else None
                 if br is None or not br.points or abs(br.points[-1].delta - D) > 1e-8:
                     raise RuntimeError(f"continuation for {case['key']} did not reach Delta = {D} "
@@ -383,12 +377,20 @@ def reproduce(out: Path, mode: str = "quick", only: Optional[List[str]] = None, 
     ctx = Context(out=out, mode=mode, settings=dict(SETTINGS[mode]))
     cache = out / "cache"
     t_all = time.perf_counter()
+    # --only runs the named stages and whatever they need (from the cache where it is valid)
+    wanted = set(only or [s.name for s in STAGES])
+    for st in reversed(STAGES):
+        if st.name in wanted:
+            wanted.update(st.needs)
     for st in STAGES:
-        if only and st.name not in only:
-            continue
         digest = st.digest(ctx)
         cfile = cache / f"{st.name}.json"
-        if not force and cfile.exists():
+        if st.name not in wanted:       # not asked for: shown in the report if a valid cache exists
+            if cfile.exists() and json.loads(cfile.read_text()).get("_digest") == digest:
+                ctx.results[st.name] = dict(json.loads(cfile.read_text()), _cached=True)
+            continue
+        refresh = force and (not only or st.name in only)
+        if not refresh and cfile.exists():
             cached = json.loads(cfile.read_text())
             if cached.get("_digest") == digest:
                 log.info("stage %s: cached (%s)", st.name, cfile)
