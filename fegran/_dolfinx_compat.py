@@ -112,3 +112,38 @@ def sparsity_graph(a):
         return np.array(g.offsets), np.array(g.array)
     edges, offsets = g
     return np.array(offsets), np.array(edges)
+
+
+# -- used by fegran.figures_fields (and any pyvista user) ---------------------
+def import_pyvista():
+    """``pyvista`` (off-screen), imported so that VTK does not bind to dolfinx's C++ symbols.
+
+    dolfinx 0.5 sets ``sys.setdlopenflags(RTLD_NOW | RTLD_GLOBAL)`` on import
+    and never restores it, so every extension loaded afterwards sees
+    dolfinx's C++ template instances (``std::regex`` ...) in the global scope.
+    The VTK wheels bind their own weak instances to those and abort with
+    ``std::bad_alloc`` in the first text they lay out (colour-bar labels,
+    axis ticks, titles).  Loading VTK with ``RTLD_DEEPBIND`` makes it prefer
+    its own symbols; dolfinx is unaffected.  A pyvista that was already
+    imported (normally) by someone else is returned as it is, and then VTK
+    text may still abort: :mod:`fegran.figures_fields` draws no VTK text
+    for that reason (matplotlib frames its renderings).
+    """
+    import os
+    import sys
+
+    if "pyvista" not in sys.modules and hasattr(os, "RTLD_DEEPBIND"):
+        flags = sys.getdlopenflags()
+        sys.setdlopenflags(os.RTLD_NOW | os.RTLD_DEEPBIND)
+        try:
+            import pyvista  # noqa: F401
+            import pyvista.plotting  # noqa: F401
+            # loaded lazily by Plotter, add_text, point labels: load them here too
+            import vtkmodules.vtkInteractionWidgets  # noqa: F401
+            import vtkmodules.vtkRenderingAnnotation  # noqa: F401
+            import vtkmodules.vtkViewsContext2D  # noqa: F401
+        finally:
+            sys.setdlopenflags(flags)
+    import pyvista
+    pyvista.OFF_SCREEN = True
+    return pyvista

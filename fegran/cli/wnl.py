@@ -101,7 +101,7 @@ def run_curve(args) -> int:
         log.info("no matched f*: %s", e)
     png = None
     if not args.no_png:
-        from ..figures_wnl import plot_wnl_curve
+        from ..figures import plot_wnl_curve
 
         name = f"wnl_curve_{crs.name}_L{args.L:g}.png"
         png = plot_wnl_curve(cur, os.path.join(args.out, name), f_mark=args.f_mark,

@@ -1,0 +1,187 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: light
+# ---
+
+# # A symmetry-broken 2D steady state, exported for ParaView
+#
+# This demo computes one steady state of the driven granular gas in the box
+# $[0,1]\times[0,\Delta]$ with the 2D solver
+# ({py:class}`fegran.problem2d.SteadyProblem`,
+# {py:class}`fegran.solver.SteadySolver`), at $\mathcal{L} = 12500$,
+# $f = 0.030$, $\Delta = 1.0$.  There the strip state is unstable
+# ($\Delta_c = 0.841$) and a second, laterally asymmetric state exists: the
+# cluster at the far wall $x = 0$ slides toward one corner.
+#
+# Newton is started from the strip state plus a *finite* amount of the
+# critical lateral mode, $z = Z(x) + A\cos(\pi\eta)\,Y(x)/F(Z)$.  The start
+# matters: from a *small* perturbation (or from the strip itself) Newton
+# falls back to the strip state, which is also a solution at every
+# $\Delta$ (unstable above $\Delta_c$, but Newton does not care).  The demo
+# shows both.  The broken state's centre of mass is compared with the weakly
+# nonlinear prediction (MT420) of {py:mod}`fegran.wnl`.
+#
+# The state is written as XDMF (fields `z`, `n = 1/z`, `T`, `psi` on the
+# physical box; open `steady2d.xdmf` in ParaView with the Xdmf3 reader) and
+# drawn off-screen with pyvista as the density $n/n_c$ with the driving wall
+# marked.
+#
+#     .venv/bin/python demos/demo_steady2d.py [--tiny] [--out DIR]
+#     mpirun -n 2 .venv/bin/python demos/demo_steady2d.py --tiny
+#
+# ## Equations
+#
+# Unknowns: the inverse density $z = n_c/n$ on the reference square
+# $(x, \eta)$, $y = \Delta\eta$, and the global multiplier $\lambda$ of the
+# driving-wall condition (F40).  With a test function $v$ and the physical
+# gradient $\nabla = (\partial_x, \Delta^{-1}\partial_\eta)$:
+#
+# $$
+# \int F(z)\,\nabla z\cdot\nabla v\;dx\,dy + \mathcal{L}\int Q(z)\,v\;dx\,dy
+#   - \mathcal{L}\lambda\int_{x=1} H(z)\,v\;dy = 0,\qquad
+# \frac{1}{\Delta}\int z^{-1}\,dx\,dy = f ,
+# $$
+#
+# (F20)-(F60); the elastic walls $x = 0$, $y = 0, \Delta$ are natural
+# (zero flux).  Newton's matrix is bordered by the $\lambda$ column and the
+# mass row, solved by MUMPS; the bound $z \ge 1$ (close packing) is
+# enforced by PETSc's active-set SNES (`vinewtonrsls`).  The order
+# parameter is the lateral centre of mass (cmass)
+#
+# $$
+# Y_c = \frac{\int y'\, z^{-1}\,dx\,dy}{\Delta\int z^{-1}\,dx\,dy},\qquad y' = y - \Delta/2 .
+# $$
+#
+# ## Implementation
+
+# +
+import argparse
+import json
+import math
+import os
+import time
+from pathlib import Path
+
+from mpi4py import MPI
+
+from fegran.constitutive import get_crs
+from fegran.figures import crs_label
+from fegran.figures_fields import density_png
+from fegran.io import read_fields, write_state
+from fegran.problem2d import SteadyProblem
+from fegran.solver import SteadySolver
+from fegran.stability import solve_stability
+from fegran.wnl import wnl_coefficients
+
+comm = MPI.COMM_WORLD
+
+
+def say(*a):
+    """Print on rank 0 only."""
+    if comm.rank == 0:
+        print(*a, flush=True)
+
+
+# -
+
+# Settings.  The mesh is graded toward $x = 0$, where the density varies
+# fastest; crossed diagonals keep it mirror-symmetric about $y = \Delta/2$,
+# so the discrete problem has the pitchfork's symmetry exactly.
+
+# +
+parser = argparse.ArgumentParser(description="one 2D steady state, XDMF + PNG (demo)")
+parser.add_argument("--tiny", action="store_true", help="coarse and fast (seconds)")
+parser.add_argument("--out", default=str(Path(__file__).resolve().parent / "output"), help="output directory")
+args, _ = parser.parse_known_args()
+tiny = args.tiny or os.environ.get("FEGRAN_DEMO_TINY") == "1"
+out = Path(args.out)
+
+L, f, delta = 12500.0, 0.030, 1.0
+crs = get_crs("grossman")
+nx, ny = (24, 12) if tiny else (128, 64)
+A_small, A_large = 0.5, 8.0      # amplitudes of the critical mode in the start (psi units, Y(0) = 1)
+t_start = time.perf_counter()
+# -
+
+# The 1D marginal stability at $(\mathcal{L}, f)$: the box is unstable if
+# $\Delta > \Delta_c$.
+
+# +
+st = solve_stability(L, f, crs)
+say(f"L = {L:g}, f = {f:g} ({crs.name} CRs): Delta_c = {st.delta_c:.5g}; this box Delta = {delta:g} "
+    f"= {delta / st.delta_c:.3f} Delta_c")
+# -
+
+# ### The problem and the solver
+#
+# `SteadyProblem` holds mesh, space, forms and functionals; `SteadySolver`
+# wraps PETSc SNES around the bordered system (its options are a plain
+# dictionary; `preset="lu"` is MUMPS).
+
+# +
+problem = SteadyProblem(L, f, delta, crs=crs, nx=nx, ny=ny, degree=1, comm=comm)
+solver = SteadySolver(problem, preset="lu")
+say(f"mesh {nx} x {ny} (P1), {problem.ndofs} unknowns on {comm.size} rank(s)")
+# -
+
+# ### A small perturbation falls back to the strip
+
+# +
+problem.initial_guess(perturb=A_small)
+res = solver.solve()
+Yc_small = problem.Yc()
+say(f"start strip + {A_small:g} x mode: {res.iterations} Newton steps -> Yc = {Yc_small:+.2e} (the strip)")
+# -
+
+# ### A finite perturbation finds the broken state
+
+# +
+problem.initial_guess(perturb=A_large)
+res = solver.solve()
+d = problem.diagnostics()
+say(f"start strip + {A_large:g} x mode: {res.iterations} Newton steps -> Yc = {d['Yc']:+.5f}, "
+    f"z in [{d['z_min']:.4g}, {d['z_max']:.4g}], mass error {d['mass_error']:.1e}")
+# -
+
+# The weakly nonlinear prediction (MT420),
+# $|Y_c| = 2\pi^{-2}B^{-1/2}(\Delta/\Delta_c - 1)^{1/2}$, from the 1D
+# ODEs of the second-order theory (an independent computation):
+
+# +
+w = wnl_coefficients(L, f, crs)
+Yc_wnl = w.yc_coefficient * math.sqrt(delta / w.delta_c - 1.0)
+say(f"MT420: B = {w.B:.4g} ({w.bifurcation}), |Yc| = {Yc_wnl:.5f}; 2D FE |Yc| = {abs(d['Yc']):.5f} "
+    f"({100 * (abs(d['Yc']) / Yc_wnl - 1):+.1f} %)")
+# -
+
+# ### Output: XDMF for ParaView and a PNG
+#
+# {py:func}`fegran.io.write_state` writes the fields on the physical box
+# (atomically: the `.xdmf` appears only when its `.h5` is complete).  The
+# picture is made from the problem directly; {py:func}`density_png`
+# gathers the mesh on rank 0 under MPI.
+
+# +
+xdmf = write_state(out / "steady2d.xdmf", problem)
+png = density_png(problem, out / "steady2d_density.png",
+                  f"L = {L:g}, f = {f:g}, Delta = {delta:g} ({crs_label(crs.name)}; {nx}x{ny} P1): "
+                  f"broken steady state, Yc = {d['Yc']:+.4f}")
+say(f"wrote {xdmf} (+ .h5) and {png}")
+# -
+
+# Reading the file back (meshio) gives the same density:
+
+# +
+if comm.rank == 0:
+    pts, tri, data = read_fields(xdmf)
+    say(f"read back: {len(pts)} vertices, {len(tri)} triangles, fields {sorted(data)}, "
+        f"max n/n_c = {data['n'].max():.4g} (1/z_min = {1 / d['z_min']:.4g}), box height {pts[:, 1].max():g}")
+
+say("demo result:", json.dumps({
+    "Yc": d["Yc"], "Yc_small_start": Yc_small, "Yc_mt420": Yc_wnl, "delta_c": st.delta_c, "z_min": d["z_min"],
+    "mass_error": d["mass_error"], "lam": d["lam"], "ndofs": d["ndofs"], "ranks": comm.size,
+    "xdmf": str(xdmf), "png": str(png), "tiny": tiny, "seconds": time.perf_counter() - t_start}))
+# -
