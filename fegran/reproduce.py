@@ -37,10 +37,10 @@ DELTA_C_PAPER = 1.28
 
 #: resolution and run-length settings; "quick" must finish in minutes on 2 cores
 SETTINGS: Dict[str, Dict[str, object]] = {
-    "quick": {"curve_n": 24, "cells": 160, "nx": 32, "ny": 16, "evolve_nx": 32, "evolve_ny": 24,
-              "evolve_t_end": 60.0, "coarsen_t_end": 200.0},
-    "full": {"curve_n": 60, "cells": 400, "nx": 96, "ny": 64, "evolve_nx": 64, "evolve_ny": 64,
-             "evolve_t_end": 2000.0, "coarsen_t_end": 8000.0},
+    "quick": {"curve_n": 24, "cells": 160, "nx": 32, "ny": 16, "evolve_nx": 24, "evolve_t_end": 5000.0,
+              "coarsen_nx": 10, "coarsen_t_end": 10000.0, "coarsen_snap": 20},
+    "full": {"curve_n": 60, "cells": 400, "nx": 96, "ny": 64, "evolve_nx": 32, "evolve_t_end": 20000.0,
+             "coarsen_nx": 24, "coarsen_t_end": 40000.0, "coarsen_snap": 20},
 }
 
 
@@ -274,12 +274,85 @@ def stage_fig3(ctx: Context) -> dict:
     return out
 
 
+#: friction mobility of the time-dependent runs.  Steady states do not depend on D; the paper's
+#: friction is "small", i.e. tau large, i.e. D = tau T_* t_0/L_x^2 large (docs/evolve.md).
+D_EVOLVE = 1.0e4
+
+
+def _evolve_run(ctx: Context, case: dict, delta: float, nx: int, t_end: float, seed: int, tag: str,
+                snapshot_every: int = 0) -> dict:
+    """One time-dependent run from the strip density plus seeded noise (the paper's initial state)."""
+    from .constitutive import get_crs
+    from .evolve import EvolveConfig, Evolution, Runner
+    from .figures_fields import density_png
+
+    crs = get_crs(case["crs"])
+    L = crs.convert_L(L_PAPER)
+    cfg = EvolveConfig(L=L, f=case["f"], delta=delta, crs=crs, nx=nx, D=D_EVOLVE, noise=0.05, seed=seed)
+    evo = Evolution(cfg.validate())
+    run_dir = ctx.out / "evolve" / f"{case['key']}_{tag}"
+    runner = Runner(evo, out=run_dir, checkpoint_every=50, snapshot_every=snapshot_every, progress=False)
+    # near threshold the unstable strip changes by ~ sigma * amplitude per unit time: a loose
+    # steady test would stop there before the instability grows ("exponential slowdown")
+    res = runner.run(t_end=t_end, until_steady=True, steady_tol=1e-9, resume=(run_dir / "checkpoint").exists())
+    png = density_png(evo, ctx.fig(f"evolve_{case['key']}_{tag}.png"),
+                      f"time-dependent run, t = {res.t_end:.4g}: L = {L:.6g}, f = {case['f']:.5g}, "
+                      f"Delta = {delta:g} ({case['crs']} CRs), Yc = {res.Yc_final:+.3g}, "
+                      f"{res.n_clusters_final} cluster(s)")
+    return {"delta": delta, "seed": seed, "t_end": res.t_end, "steps": res.steps, "steady": res.steady,
+            "Yc_final": res.Yc_final, "n_clusters_final": res.n_clusters_final, "z_min_final": res.z_min_final,
+            "mass_drift": res.mass_drift, "wall_time": res.wall_time, "steps_per_second": res.steps_per_second,
+            "series": res.series_json, "xdmf": res.xdmf, "png": png, "nx": nx, "ny": cfg.ny}
+
+
+def stage_evolve(ctx: Context) -> dict:
+    """Fig. 2 (time-dependent side): final states at Delta = 1.2, 1.3, 3.0 for each case."""
+    out = {"cases": {}, "D": D_EVOLVE}
+    cases = _cases(ctx)
+    if ctx.mode == "quick":
+        cases = cases[:2]
+    for case in cases:
+        runs = [_evolve_run(ctx, case, D, int(ctx.settings["evolve_nx"]), float(ctx.settings["evolve_t_end"]),
+                            seed=1, tag=f"delta{D:g}".replace(".", "p")) for D in FIG2_DELTAS]
+        out["cases"][case["key"]] = {"label": case["label"], "f": case["f"], "crs": case["crs"], "runs": runs}
+    return out
+
+
+def stage_coarsening(ctx: Context) -> dict:
+    """Fig. 4: the Delta = 5 run -- nucleation of ~Delta/Delta_c clusters at x = 0, then coarsening
+    to one corner cluster; cluster count against time; two noise seeds."""
+    import json as _json
+
+    from .figures_evolve import series_png
+
+    case = _cases(ctx)[0]
+    dc = float(case["delta_c"])
+    out = {"case": case, "delta": 5.0, "delta_over_delta_c": 5.0 / dc, "runs": []}
+    seeds = (1, 2)
+    for seed in seeds:
+        r = _evolve_run(ctx, case, 5.0, int(ctx.settings["coarsen_nx"]), float(ctx.settings["coarsen_t_end"]),
+                        seed=seed, tag=f"delta5_seed{seed}", snapshot_every=int(ctx.settings["coarsen_snap"]))
+        ser = _json.loads(Path(r["series"]).read_text())
+        nc = np.asarray(ser["n_clusters"])
+        r["n_clusters_max"] = int(nc.max()) if nc.size else None
+        r["png_series"] = str(series_png(ser, ctx.fig(f"fig4_clusters_seed{seed}.png"),
+                                         title=f"Fig. 4: Delta = 5, paper's L = {L_PAPER:g}, f = {case['f']:.5g} "
+                                               f"({case['crs']} CRs), noise seed {seed}",
+                                         delta_over_delta_c=5.0 / dc))
+        out["runs"].append(r)
+    return out
+
+
 STAGES: List[Stage] = [
     Stage("marginal", stage_marginal, ["curve_n", "cells"], title="Marginal stability (Fig. 1, left)"),
     Stage("wnl", stage_wnl, ["curve_n"], needs=["marginal"], title="Fig. 1: Delta_c(f) and B(f)"),
     Stage("steady", stage_steady, ["nx", "ny"], needs=["marginal", "wnl"],
           title="Fig. 2 (steady solver) and the 2D branches"),
-    Stage("fig3", stage_fig3, [], needs=["steady", "wnl"], title="Fig. 3: Yc(Delta), MT420 and the 2D branch"),
+    Stage("evolve", stage_evolve, ["evolve_nx", "evolve_t_end"], needs=["marginal", "wnl"],
+          title="Fig. 2: final states of the time-dependent runs"),
+    Stage("fig3", stage_fig3, [], needs=["steady", "wnl", "evolve"], title="Fig. 3: Yc(Delta), MT420 and the 2D branch"),
+    Stage("coarsening", stage_coarsening, ["coarsen_nx", "coarsen_t_end", "coarsen_snap"], needs=["marginal", "wnl"],
+          title="Fig. 4: coarsening at Delta = 5"),
 ]
 
 
@@ -332,6 +405,38 @@ def write_report(ctx: Context) -> Path:
         lines.append(f"| bifurcation at f = {F_PAPER} | supercritical | {pf(g['at_paper_f'])} | {pf(j['at_paper_f'])} |")
         lines.append(f"| supercritical matched f* (used below) | – | {_fmt(g['f_star_supercritical'])} | "
                      f"{_fmt(j['f_star_supercritical'])} |")
+    st, ev = r.get("steady"), r.get("evolve")
+    if st:
+        paper_kind = {1.2: "strip", 1.3: "slightly asymmetric", 3.0: "single dense cluster in a corner"}
+        for key, case in st["cases"].items():
+            evc = ((ev or {}).get("cases") or {}).get(key)
+            for tag, s_ in sorted(case["states"].items(), key=lambda kv: kv[1]["delta"]):
+                D = s_["delta"]
+                e = None
+                if evc:
+                    e = next((x for x in evc["runs"] if abs(x["delta"] - D) < 1e-12), None)
+                etxt = "" if e is None else (f"; time-dependent: Yc = {e['Yc_final']:+.3g}, "
+                                             f"{e['n_clusters_final']} cluster(s), z_min = {e['z_min_final']:.3g}"
+                                             f"{'' if e['steady'] else ' (not yet steady at t = %g)' % e['t_end']}")
+                lines.append(f"| final state at Delta = {D:g} ({case['label']}) | {paper_kind.get(D, '–')} | "
+                             f"steady solver: {s_.get('kind', 'strip')}, Yc = {s_['Yc']:+.3g}, z_min = "
+                             f"{s_['z_min']:.3g}, {'stable' if s_.get('stable') else 'unstable'}{etxt} | |")
+    f3 = r.get("fig3")
+    if f3:
+        for key, v in f3.items():
+            rr = v.get("ratio_2d_over_mt420") or []
+            if rr:
+                txt = ", ".join(f"{y:.3f} (eps = {e_:.2g})" for e_, y in rr[:3])
+                lines.append(f"| Yc near threshold: 2D / MT420 ({key}) | excellent agreement near threshold | "
+                             f"{txt} | |")
+    co = r.get("coarsening")
+    if co:
+        runs = co["runs"]
+        nmax = ", ".join(str(x["n_clusters_max"]) for x in runs)
+        fin = ", ".join(f"{x['n_clusters_final']} (Yc = {x['Yc_final']:+.3f})" for x in runs)
+        lines.append(f"| clusters nucleating at Delta = 5 | ~ Delta/Delta_c = {co['delta_over_delta_c']:.2f} | "
+                     f"max count per seed: {nmax} | |")
+        lines.append(f"| final state at Delta = 5 (two seeds) | one corner cluster, same for both seeds | {fin} | |")
     lines += ["", "## The known fidelity gap", "",
               "With the Grossman constitutive relations as reconstructed in `model.md`, the strip state at the "
               "paper's showcase point is linearly stable (f = 0.0378 lies above the upper end f2 of the "

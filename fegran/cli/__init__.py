@@ -105,6 +105,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     log.addHandler(handler)
     log.setLevel(logging.DEBUG if getattr(args, "verbose", False) else logging.INFO)
     log.propagate = False
+    # the JIT (ffcx/setuptools) logs compiler lines at INFO on the root logger: quiet unless --verbose
+    logging.getLogger().setLevel(logging.DEBUG if getattr(args, "verbose", False) else logging.WARNING)
     try:
         return int(args.func(args) or 0)
     except ParameterError as e:
