@@ -1,0 +1,128 @@
+"""``fegran evolve``: time-dependent friction-dominated hydrodynamics (the paper's Figs. 2-4).
+
+Runs the theta scheme of :mod:`fegran.evolve` from the strip (or uniform)
+density plus seeded noise, to ``--t-end`` or until the density's relative
+rate of change ``||nt^{k+1} - nt^k||_2/(dt ||nt^{k+1}||_2)`` stays below
+``--steady-tol`` for three consecutive steps (``--until-steady``).  Writes into
+``--out``: ``series.csv``/``series.json`` (t, dt, Yc, n_clusters, z_min, mass,
+rate per step), ``density.xdmf`` (snapshots of n/n_c and T), PNGs of the
+snapshots, ``clusters.png`` (cluster count, Yc, z_min against t),
+``checkpoint/`` and ``result.json``.  ``--resume`` continues the run found in
+``--out``.  Parameters are validated before anything is written (exit 2).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from . import add_common, crs_and_L, emit
+
+
+def _config(args):
+    """The validated :class:`fegran.evolve.EvolveConfig` of the arguments (raises ParameterError)."""
+    from ..errors import ParameterError, require_positive
+    from ..evolve import EvolveConfig
+
+    crs, L = crs_and_L(args)
+    delta = require_positive("delta", args.delta)
+    for name in ("nx", "ny"):
+        v = getattr(args, name)
+        if v is not None and v < 2:
+            raise ParameterError(name, v, "an integer >= 2")
+    cfg = EvolveConfig(L=L, f=args.f, delta=delta, crs=crs, nx=args.nx, ny=args.ny, beta=args.beta,
+                       theta=args.theta, D=args.D, init=args.init, noise=args.noise, seed=args.seed,
+                       dt0=args.dt0, dt_max=args.dt_max, rtol=args.rtol, adaptive=not args.fixed_dt)
+    return cfg.validate()
+
+
+def _check_run_options(args) -> None:
+    from ..errors import ParameterError
+
+    if args.t_end is not None and not (args.t_end > 0 and math.isfinite(args.t_end)):
+        raise ParameterError("t-end", args.t_end, "> 0 (finite)")
+    if not (args.steady_tol > 0):
+        raise ParameterError("steady-tol", args.steady_tol, "> 0")
+    for name in ("checkpoint_every", "snapshot_every"):
+        if getattr(args, name) < 0:
+            raise ParameterError(name.replace("_", "-"), getattr(args, name), ">= 0 (0: never)")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ParameterError("out", str(out), "a directory")
+    if not args.resume and (out / "checkpoint" / "state.json").exists():
+        raise ParameterError("out", str(out), "a directory without a previous run (or give --resume)")
+
+
+def cmd_evolve(args) -> int:
+    cfg = _config(args)
+    _check_run_options(args)
+    # everything is validated: only now may files be written
+    from mpi4py import MPI
+
+    from ..evolve import Evolution, Runner
+
+    out = Path(args.out)
+    evo = Evolution(cfg, MPI.COMM_WORLD)
+    on_snapshot = None
+    if args.png:
+        from ..figures_evolve import density_png
+
+        def on_snapshot(runner, rec):
+            return density_png(runner.evo, out / "png" / f"density_{rec['index']:05d}.png", rec["t"],
+                               Yc=rec["Yc"], n_clusters=rec["n_clusters"])
+
+    runner = Runner(evo, out=out, checkpoint_every=args.checkpoint_every, snapshot_every=args.snapshot_every,
+                    progress=not args.no_progress, on_snapshot=on_snapshot)
+    res = runner.run(t_end=args.t_end if args.t_end is not None else args.t_max,
+                     until_steady=args.until_steady, steady_tol=args.steady_tol, resume=args.resume)
+    d = res.as_dict()
+    if args.png and MPI.COMM_WORLD.rank == 0:
+        from ..figures_evolve import series_png
+
+        d["clusters_png"] = str(series_png(runner.series, out / "clusters.png",
+                                           title=f"L={args.L:g}, f={args.f:g}, Delta={args.delta:g}"))
+    d["series"] = d["series_csv"]
+    d.update({"L": float(args.L), "L_crs": cfg.L, "f": cfg.f, "delta": cfg.delta, "crs": cfg.crs.name,
+              "nx": cfg.nx, "ny": cfg.ny, "theta": cfg.theta, "seed": cfg.seed})
+    d.pop("snapshots")
+    d["n_snapshots"] = len(res.snapshots)
+    emit(args, d, human=lambda r: (f"t = {r['t_end']:.6g} after {r['steps']} steps ({r['rejected']} rejected), "
+                                   f"steady: {r['steady']}\n"
+                                   f"Yc = {r['Yc_final']:+.5f}, clusters = {r['n_clusters_final']}, "
+                                   f"z_min = {r['z_min_final']:.5g}, mass drift = {r['mass_drift']:.2e}\n"
+                                   f"{r['steps_per_second']:.2f} steps/s, wall {r['wall_time']:.1f} s; "
+                                   f"series in {r['series']}"))
+    return 0
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("evolve", help="time-dependent hydrodynamics: bifurcation and coarsening",
+                              description=__doc__.split("\n\n")[1].replace("\n", " "),
+                              formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    add_common(p)
+    p.add_argument("--delta", type=float, required=True, help="aspect ratio Delta = L_y/L_x")
+    stop = p.add_mutually_exclusive_group(required=True)
+    stop.add_argument("--t-end", type=float, default=None, help="final time (heat-diffusion units)")
+    stop.add_argument("--until-steady", action="store_true",
+                      help="stop when ||dnt||/(dt ||nt||) < --steady-tol for 3 consecutive steps")
+    p.add_argument("--steady-tol", type=float, default=1e-7, help="steady-state tolerance on the relative rate")
+    p.add_argument("--t-max", type=float, default=1e6, help="time cap for --until-steady")
+    p.add_argument("--nx", type=int, default=24, help="cells in x (graded toward x = 0)")
+    p.add_argument("--ny", type=int, default=None, help="cells in y (default ceil(nx*delta))")
+    p.add_argument("--beta", type=float, default=3.0, help="x-grading of the mesh")
+    p.add_argument("--theta", type=float, default=1.0, help="theta of the scheme: 1 backward Euler, 0.5 Crank-Nicolson")
+    p.add_argument("--D", type=float, default=1.0, help="friction mobility D (steady states do not depend on it)")
+    p.add_argument("--init", choices=["strip", "uniform"], default="strip", help="initial density before noise")
+    p.add_argument("--noise", type=float, default=1e-2, help="RMS relative amplitude of the initial noise")
+    p.add_argument("--seed", type=int, default=0, help="noise seed")
+    p.add_argument("--dt0", type=float, default=1e-4, help="first time step")
+    p.add_argument("--dt-max", type=float, default=1000.0, help="largest time step")
+    p.add_argument("--rtol", type=float, default=1e-3, help="local-error tolerance of the step control")
+    p.add_argument("--fixed-dt", action="store_true", help="constant dt = --dt0 (no step control)")
+    p.add_argument("--out", default="results/evolve", help="output directory")
+    p.add_argument("--resume", action="store_true", help="continue the run whose checkpoint is in --out")
+    p.add_argument("--checkpoint-every", type=int, default=50, help="checkpoint every N accepted steps (0: end only)")
+    p.add_argument("--snapshot-every", type=int, default=50, help="XDMF/PNG snapshot every N steps (0: first/last)")
+    p.add_argument("--no-png", dest="png", action="store_false", help="no PNG snapshots")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.set_defaults(func=cmd_evolve)
