@@ -38,9 +38,9 @@ DELTA_C_PAPER = 1.28
 #: resolution and run-length settings; "quick" must finish in minutes on 2 cores
 SETTINGS: Dict[str, Dict[str, object]] = {
     "quick": {"curve_n": 24, "cells": 160, "nx": 32, "ny": 16, "evolve_nx": 24, "evolve_t_end": 5000.0,
-              "coarsen_nx": 10, "coarsen_t_end": 10000.0, "coarsen_snap": 20},
+              "coarsen_nx": 12, "coarsen_t_end": 1e6, "coarsen_snap": 10},
     "full": {"curve_n": 60, "cells": 400, "nx": 96, "ny": 64, "evolve_nx": 32, "evolve_t_end": 20000.0,
-             "coarsen_nx": 24, "coarsen_t_end": 40000.0, "coarsen_snap": 20},
+             "coarsen_nx": 24, "coarsen_t_end": 1e6, "coarsen_snap": 10},
 }
 
 
@@ -280,18 +280,25 @@ D_EVOLVE = 1.0e4
 
 
 def _evolve_run(ctx: Context, case: dict, delta: float, nx: int, t_end: float, seed: int, tag: str,
-                snapshot_every: int = 0) -> dict:
+                snapshot_every: int = 0, D: float = D_EVOLVE, noise: float = 0.05) -> dict:
     """One time-dependent run from the strip density plus seeded noise (the paper's initial state)."""
     from .constitutive import get_crs
     from .evolve import EvolveConfig, Evolution, Runner
+    from .figures_evolve import density_png as snapshot_png
     from .figures_fields import density_png
 
     crs = get_crs(case["crs"])
     L = crs.convert_L(L_PAPER)
-    cfg = EvolveConfig(L=L, f=case["f"], delta=delta, crs=crs, nx=nx, D=D_EVOLVE, noise=0.05, seed=seed)
+    cfg = EvolveConfig(L=L, f=case["f"], delta=delta, crs=crs, nx=nx, D=D, noise=noise, seed=seed)
     evo = Evolution(cfg.validate())
     run_dir = ctx.out / "evolve" / f"{case['key']}_{tag}"
-    runner = Runner(evo, out=run_dir, checkpoint_every=50, snapshot_every=snapshot_every, progress=False)
+
+    def on_snapshot(runner, rec):
+        return snapshot_png(runner.evo, run_dir / "png" / f"density_{rec['index']:04d}.png", rec["t"],
+                            Yc=rec["Yc"], n_clusters=rec["n_clusters"])
+
+    runner = Runner(evo, out=run_dir, checkpoint_every=50, snapshot_every=snapshot_every, progress=False,
+                    on_snapshot=on_snapshot if snapshot_every else None)
     # near threshold the unstable strip changes by ~ sigma * amplitude per unit time: a loose
     # steady test would stop there before the instability grows ("exponential slowdown")
     res = runner.run(t_end=t_end, until_steady=True, steady_tol=1e-9, resume=(run_dir / "checkpoint").exists())
@@ -299,7 +306,8 @@ def _evolve_run(ctx: Context, case: dict, delta: float, nx: int, t_end: float, s
                       f"time-dependent run, t = {res.t_end:.4g}: L = {L:.6g}, f = {case['f']:.5g}, "
                       f"Delta = {delta:g} ({case['crs']} CRs), Yc = {res.Yc_final:+.3g}, "
                       f"{res.n_clusters_final} cluster(s)")
-    return {"delta": delta, "seed": seed, "t_end": res.t_end, "steps": res.steps, "steady": res.steady,
+    return {"delta": delta, "seed": seed, "D": D, "t_end": res.t_end, "steps": res.steps, "steady": res.steady,
+            "snapshots": res.snapshots,
             "Yc_final": res.Yc_final, "n_clusters_final": res.n_clusters_final, "z_min_final": res.z_min_final,
             "mass_drift": res.mass_drift, "wall_time": res.wall_time, "steps_per_second": res.steps_per_second,
             "series": res.series_json, "xdmf": res.xdmf, "png": png, "nx": nx, "ny": cfg.ny}
@@ -319,26 +327,38 @@ def stage_evolve(ctx: Context) -> dict:
 
 
 def stage_coarsening(ctx: Context) -> dict:
-    """Fig. 4: the Delta = 5 run -- nucleation of ~Delta/Delta_c clusters at x = 0, then coarsening
-    to one corner cluster; cluster count against time; two noise seeds."""
+    """Fig. 4: the Delta = 5 run -- clusters nucleate at the wall x = 0, then coarsen through the gas
+    to one dense corner cluster; cluster count against time; two noise seeds.
+
+    Run at L = 1.25e4, f = 0.030 (Grossman; strip unstable, Delta_c = 0.841, Delta/Delta_c = 5.9) with
+    the default mobility D = 1: unlike the steady states, the coarsening dynamics depend on D.
+    """
     import json as _json
 
-    from .figures_evolve import series_png
+    from .figures_evolve import series_png, snapshot_panel
 
-    case = _cases(ctx)[0]
-    dc = float(case["delta_c"])
+    m = ctx.results["marginal"]["grossman"]
+    f = 0.030
+    dc = float(np.interp(f, m["f"], m["delta_c"]))
+    case = {"key": "grossman_f030", "crs": "grossman", "f": f, "delta_c": dc}
     out = {"case": case, "delta": 5.0, "delta_over_delta_c": 5.0 / dc, "runs": []}
-    seeds = (1, 2)
-    for seed in seeds:
+    for seed in (0, 1):
         r = _evolve_run(ctx, case, 5.0, int(ctx.settings["coarsen_nx"]), float(ctx.settings["coarsen_t_end"]),
-                        seed=seed, tag=f"delta5_seed{seed}", snapshot_every=int(ctx.settings["coarsen_snap"]))
+                        seed=seed, tag=f"delta5_seed{seed}", snapshot_every=int(ctx.settings["coarsen_snap"]),
+                        D=1.0, noise=0.01)
         ser = _json.loads(Path(r["series"]).read_text())
         nc = np.asarray(ser["n_clusters"])
         r["n_clusters_max"] = int(nc.max()) if nc.size else None
+        t = np.asarray(ser["t"])
+        r["t_single_cluster"] = float(t[np.flatnonzero(nc > 1)[-1] + 1]) if np.any(nc > 1) else None
         r["png_series"] = str(series_png(ser, ctx.fig(f"fig4_clusters_seed{seed}.png"),
-                                         title=f"Fig. 4: Delta = 5, paper's L = {L_PAPER:g}, f = {case['f']:.5g} "
-                                               f"({case['crs']} CRs), noise seed {seed}",
-                                         delta_over_delta_c=5.0 / dc))
+                                         title=f"Fig. 4: Delta = 5, L = {L_PAPER:g}, f = {f:g} (Grossman CRs), "
+                                               f"D = 1, noise seed {seed}", delta_over_delta_c=5.0 / dc))
+        snaps = [sn for sn in r.pop("snapshots", []) if sn.get("png")]
+        if snaps:
+            pick = [snaps[int(i)] for i in np.unique(np.linspace(0, len(snaps) - 1, 5).round())]
+            r["png_panel"] = str(snapshot_panel([sn["png"] for sn in pick], ctx.fig(f"fig4_snapshots_seed{seed}.png"),
+                                                labels=[f"t = {sn['t']:.3g}" for sn in pick]))
         out["runs"].append(r)
     return out
 
