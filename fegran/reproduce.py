@@ -425,8 +425,30 @@ def write_report(ctx: Context) -> Path:
         lines.append(f"| bifurcation at f = {F_PAPER} | supercritical | {pf(g['at_paper_f'])} | {pf(j['at_paper_f'])} |")
         lines.append(f"| supercritical matched f* (used below) | – | {_fmt(g['f_star_supercritical'])} | "
                      f"{_fmt(j['f_star_supercritical'])} |")
+    f3 = r.get("fig3")
+    if f3:
+        for key, v in f3.items():
+            if key.startswith("_"):          # the cache's own entries (_digest, _seconds, ...)
+                continue
+            rr = v.get("ratio_2d_over_mt420") or []
+            if rr:
+                txt = ", ".join(f"{y:.3f} (eps = {e_:.2g})" for e_, y in rr[:3])
+                col = f"{key}: {txt}"
+                lines.append(f"| Yc near threshold, 2D branch / MT420 | excellent agreement near threshold | "
+                             + (f"{col} | |" if key.startswith("grossman") else f"| {col} |"))
+    co = r.get("coarsening")
+    if co:
+        runs = co["runs"]
+        nmax = ", ".join(str(x["n_clusters_max"]) for x in runs)
+        fin = ", ".join(f"{x['n_clusters_final']} (Yc = {x['Yc_final']:+.4f})" for x in runs)
+        lines.append(f"| clusters nucleating at Delta = 5 (f = {co['case']['f']}) | of order Delta/Delta_c = "
+                     f"{co['delta_over_delta_c']:.2f} | max count per seed: {nmax} | |")
+        lines.append(f"| final state at Delta = 5, two noise seeds | one corner cluster, the same for both seeds | "
+                     f"{fin} | |")
     st, ev = r.get("steady"), r.get("evolve")
     if st:
+        lines += ["", "### Final states (Fig. 2): steady solver and time-dependent runs", "",
+                  "| case | Delta | paper | steady solver (2D continuation) | time-dependent run |", "|---|---|---|---|---|"]
         paper_kind = {1.2: "strip", 1.3: "slightly asymmetric", 3.0: "single dense cluster in a corner"}
         for key, case in st["cases"].items():
             evc = ((ev or {}).get("cases") or {}).get(key)
@@ -435,28 +457,15 @@ def write_report(ctx: Context) -> Path:
                 e = None
                 if evc:
                     e = next((x for x in evc["runs"] if abs(x["delta"] - D) < 1e-12), None)
-                etxt = "" if e is None else (f"; time-dependent: Yc = {e['Yc_final']:+.3g}, "
-                                             f"{e['n_clusters_final']} cluster(s), z_min = {e['z_min_final']:.3g}"
-                                             f"{'' if e['steady'] else ' (not yet steady at t = %g)' % e['t_end']}")
-                lines.append(f"| final state at Delta = {D:g} ({case['label']}) | {paper_kind.get(D, '–')} | "
-                             f"steady solver: {s_.get('kind', 'strip')}, Yc = {s_['Yc']:+.3g}, z_min = "
-                             f"{s_['z_min']:.3g}, {'stable' if s_.get('stable') else 'unstable'}{etxt} | |")
-    f3 = r.get("fig3")
-    if f3:
-        for key, v in f3.items():
-            rr = v.get("ratio_2d_over_mt420") or []
-            if rr:
-                txt = ", ".join(f"{y:.3f} (eps = {e_:.2g})" for e_, y in rr[:3])
-                lines.append(f"| Yc near threshold: 2D / MT420 ({key}) | excellent agreement near threshold | "
-                             f"{txt} | |")
-    co = r.get("coarsening")
-    if co:
-        runs = co["runs"]
-        nmax = ", ".join(str(x["n_clusters_max"]) for x in runs)
-        fin = ", ".join(f"{x['n_clusters_final']} (Yc = {x['Yc_final']:+.3f})" for x in runs)
-        lines.append(f"| clusters nucleating at Delta = 5 | ~ Delta/Delta_c = {co['delta_over_delta_c']:.2f} | "
-                     f"max count per seed: {nmax} | |")
-        lines.append(f"| final state at Delta = 5 (two seeds) | one corner cluster, same for both seeds | {fin} | |")
+                etxt = "–" if e is None else (f"Yc = {e['Yc_final']:+.3g}, {e['n_clusters_final']} cluster(s), "
+                                              f"z_min = {e['z_min_final']:.3g}"
+                                              f"{'' if e['steady'] else ' (not yet steady at t = %g)' % e['t_end']}")
+                lines.append(f"| {case['label']} | {D:g} | {paper_kind.get(D, '–')} | {s_.get('kind') or 'strip'}, "
+                             f"Yc = {s_['Yc']:+.3g}, z_min = {s_['z_min']:.3g}, "
+                             f"{'stable' if s_.get('stable') else 'unstable'} | {etxt} |")
+        lines += ["", "Yc is the paper's eq. (cmass) with y from the box middle; mirror states have opposite signs. "
+                  "Near threshold each discretisation's own Delta_c decides (exponential slowdown: a run that "
+                  "is not yet steady is marked).", ""]
     lines += ["", "## The known fidelity gap", "",
               "With the Grossman constitutive relations as reconstructed in `model.md`, the strip state at the "
               "paper's showcase point is linearly stable (f = 0.0378 lies above the upper end f2 of the "
