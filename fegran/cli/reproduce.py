@@ -19,7 +19,8 @@ def cmd_reproduce(args) -> int:
     if mode == "full":
         import logging
         logging.getLogger("fegran").info(
-            "full setting: paper resolution %s; expect several hours on 2 cores "
+            "full setting: %s; expect roughly 1-2 hours on 2 cores (Delta = 5 coarsening: ~25 min, "
+            "2D continuation on 96x64: ~10 min per case) "
             "(completed stages are cached in %s/cache)", SETTINGS["full"], args.out)
     res = reproduce(Path(args.out), mode=mode, only=args.only, force=args.force)
     emit(args, {"report": res["report"], "mode": mode, "seconds": res["seconds"],
