@@ -103,10 +103,12 @@ def main(argv: Optional[List[str]] = None) -> int:
     handler = logging.StreamHandler(sys.stderr)
     handler.setFormatter(logging.Formatter("fegran: %(message)s"))
     log.addHandler(handler)
-    log.setLevel(logging.DEBUG if getattr(args, "verbose", False) else logging.INFO)
+    verbose = getattr(args, "verbose", False)
+    # under mpirun only rank 0 reports progress (every rank computes the same diagnostics)
+    log.setLevel(logging.DEBUG if verbose else (logging.INFO if _rank() == 0 else logging.WARNING))
     log.propagate = False
     # the JIT (ffcx/setuptools) logs compiler lines at INFO on the root logger: quiet unless --verbose
-    logging.getLogger().setLevel(logging.DEBUG if getattr(args, "verbose", False) else logging.WARNING)
+    logging.getLogger().setLevel(logging.DEBUG if verbose else logging.WARNING)
     try:
         return int(args.func(args) or 0)
     except ParameterError as e:
