@@ -51,12 +51,10 @@ from slepc4py import SLEPc
 import dolfinx.fem
 import dolfinx.fem.petsc
 
-from ._dolfinx_compat import function_space
 from .constitutive import CRSet, get_crs
 from .errors import ConvergenceError, require_positive
-from .mesh import graded_interval
 from .strip import StripState, check_f, f_max, shoot
-from .strip_fe import FEStripState, dof_at, wall_measures
+from .strip_fe import FEStripState, dof_at, strip_discretisation
 
 log = logging.getLogger("fegran")
 
@@ -144,10 +142,8 @@ class StabilitySolver:
     def __init__(self, crs: CRSet, cells: int = 200, degree: int = 2, grading: float = 3.0,
                  quadrature_degree: Optional[int] = None, comm=MPI.COMM_SELF):
         self.crs, self.cells, self.degree, self.grading = crs, int(cells), int(degree), float(grading)
-        self.mesh = graded_interval(self.cells, self.grading, comm)
-        self.V = V = function_space(self.mesh, self.degree)
-        qd = quadrature_degree or 2 * self.degree + 2
-        dx, ds1 = wall_measures(self.mesh, qd)
+        self.mesh, self.V, dx, ds1 = strip_discretisation(cells, degree, grading, quadrature_degree, comm)
+        V = self.V
         self.Z = dolfinx.fem.Function(V, name="Z")
         self.Lc = dolfinx.fem.Constant(self.mesh, PETSc.ScalarType(1.0))
         self.beta = dolfinx.fem.Constant(self.mesh, PETSc.ScalarType(0.0))

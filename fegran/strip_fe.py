@@ -84,6 +84,17 @@ def wall_measures(mesh, quadrature_degree: int):
     return dx, ds(DRIVING_WALL)
 
 
+def strip_discretisation(cells: int, degree: int, grading: float, quadrature_degree: Optional[int], comm):
+    """The graded interval, its Lagrange space and the measures ``(dx, ds at x = 1)`` of the 1D solvers.
+
+    The quadrature degree defaults to ``2 degree + 2``: F, Q, H are not polynomials.
+    """
+    mesh = graded_interval(int(cells), float(grading), comm)
+    V = function_space(mesh, int(degree))
+    dx, ds1 = wall_measures(mesh, quadrature_degree or 2 * int(degree) + 2)
+    return mesh, V, dx, ds1
+
+
 def dof_at(V, x0: float) -> int:
     """The single dof of V located at x = x0 (an end of the 1D mesh)."""
     dofs = locate_dofs_geometrical(V, lambda x: np.isclose(x[0], x0))
@@ -103,10 +114,8 @@ class StripFESolver:
     def __init__(self, crs: CRSet, cells: int = 200, degree: int = 2, grading: float = 3.0,
                  quadrature_degree: Optional[int] = None, comm=MPI.COMM_SELF):
         self.crs, self.cells, self.degree, self.grading = crs, int(cells), int(degree), float(grading)
-        self.mesh = graded_interval(self.cells, self.grading, comm)
-        self.V = V = function_space(self.mesh, self.degree)
-        qd = quadrature_degree or 2 * self.degree + 2
-        dx, ds1 = wall_measures(self.mesh, qd)
+        self.mesh, self.V, dx, ds1 = strip_discretisation(cells, degree, grading, quadrature_degree, comm)
+        V = self.V
         self.z = z = dolfinx.fem.Function(V, name="z")
         v, dz = ufl.TestFunction(V), ufl.TrialFunction(V)
         self.L = dolfinx.fem.Constant(self.mesh, PETSc.ScalarType(1.0))
