@@ -148,6 +148,7 @@ import dolfinx.mesh
 from . import _dolfinx_compat as compat
 from .constitutive import CRSet, get_crs
 from .errors import ConvergenceError, ParameterError, require_positive
+from .jsonutil import dumps, write_text_atomic
 from .mesh import graded_box
 from .strip import StripState, check_f, shoot
 
@@ -737,31 +738,12 @@ class _Progress:
             self.bar.close()
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
-def _finite_or_none(o):
-    """JSON-safe copy (strict JSON has no NaN): non-finite floats become null."""
-    if isinstance(o, dict):
-        return {k: _finite_or_none(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_finite_or_none(v) for v in o]
-    if isinstance(o, (float, np.floating)):
-        return float(o) if math.isfinite(o) else None
-    if isinstance(o, np.integer):
-        return int(o)
-    return o
-
-
 def _write_series(out: Path, series: List[dict]) -> Tuple[Path, Path]:
     csv = out / "series.csv"
     lines = [",".join(SERIES_KEYS)] + [",".join(repr(r[k]) for k in SERIES_KEYS) for r in series]
-    _atomic_write_text(csv, "\n".join(lines) + "\n")
+    write_text_atomic(csv, "\n".join(lines) + "\n")
     js = out / "series.json"
-    _atomic_write_text(js, json.dumps(_finite_or_none({k: [r[k] for r in series] for k in SERIES_KEYS})))
+    write_text_atomic(js, dumps({k: [r[k] for r in series] for k in SERIES_KEYS}))
     return csv, js
 
 
@@ -851,13 +833,18 @@ class Runner:
                 "wall_time": self.wall_before + (time.perf_counter() - self._t_start),
                 "steps_done": self.steps_before + (self.step_no - self._step_start)}
 
-    def checkpoint(self) -> None:
-        if self.out is None:
-            return
-        d = self.out / "checkpoint"
+    def _subdir(self, name: str) -> Path:
+        """``out/name``, made by rank 0 before any rank writes into it (collective)."""
+        d = self.out / name
         if self.comm.rank == 0:
             d.mkdir(parents=True, exist_ok=True)
         self.comm.barrier()
+        return d
+
+    def checkpoint(self) -> None:
+        if self.out is None:
+            return
+        d = self._subdir("checkpoint")
         arrays = {"u_n": self.evo.u_n.x.array}
         for i, h in enumerate(self.hist_u):
             arrays[f"hist_{i}"] = h
@@ -866,7 +853,7 @@ class Runner:
         os.replace(tmp, d / f"rank{self.comm.rank}.npz")
         self.comm.barrier()
         if self.comm.rank == 0:
-            _atomic_write_text(d / "state.json", json.dumps(self._state()))
+            write_text_atomic(d / "state.json", json.dumps(self._state()))
             _write_series(self.out, self.series)
 
     def _restore(self) -> bool:
@@ -917,10 +904,7 @@ class Runner:
     def snapshot(self, diag: dict) -> None:
         if self.out is None:
             return
-        d = self.out / "snapshots"
-        if self.comm.rank == 0:
-            d.mkdir(parents=True, exist_ok=True)
-        self.comm.barrier()
+        d = self._subdir("snapshots")
         idx = len(self.snapshots)
         np.savez(d / f"snap_{idx:05d}_r{self.comm.rank}.npz", u=self.evo.u_n.x.array)
         rec = {"index": idx, "step": self.step_no, "t": self.t, "Yc": diag["Yc"],
@@ -1069,7 +1053,7 @@ class Runner:
                            xdmf=str(xd) if xd else None, snapshots=list(self.snapshots),
                            config=self.cfg.to_dict())
         if self.out is not None and self.comm.rank == 0:
-            _atomic_write_text(self.out / "result.json", json.dumps(_finite_or_none(res.as_dict()), indent=1))
+            write_text_atomic(self.out / "result.json", dumps(res.as_dict(), indent=1))
         return res
 
 

@@ -34,11 +34,16 @@ def dumps(o: Any, **kw) -> str:
     return json.dumps(jsonable(o), allow_nan=False, **kw)
 
 
-def write_json_atomic(path: Path, data: Any) -> Path:
-    """Serial atomic write (temporary file + rename): never half-written."""
+def write_text_atomic(path: Path, text: str) -> Path:
+    """Serial atomic write (temporary file + rename): a reader never sees half a file."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(dumps(data, indent=1) + "\n")
+    tmp.write_text(text)
     os.replace(tmp, path)
     return path
+
+
+def write_json_atomic(path: Path, data: Any) -> Path:
+    """Strict JSON (:func:`jsonable`), written atomically."""
+    return write_text_atomic(path, dumps(data, indent=1) + "\n")

@@ -27,7 +27,7 @@ from typing import Callable, Dict, List, Optional
 
 import numpy as np
 
-from .jsonutil import jsonable as _to_json, write_json_atomic
+from .jsonutil import jsonable as _to_json, write_json_atomic, write_text_atomic
 
 log = logging.getLogger("fegran")
 
@@ -485,11 +485,7 @@ def write_report(ctx: Context) -> Path:
     for st in STAGES:
         res = r.get(st.name) or {}
         lines.append(f"| {st.name} | {_fmt(res.get('_seconds'), '.1f')} | {_fmt(res.get('_cached'))} |")
-    path = ctx.out / "report.md"
-    tmp = path.with_suffix(".md.tmp")
-    tmp.write_text("\n".join(lines) + "\n")
-    os.replace(tmp, path)
-    return path
+    return write_text_atomic(ctx.out / "report.md", "\n".join(lines) + "\n")
 
 
 def _collect_pngs(o) -> List[str]:
