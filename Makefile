@@ -41,7 +41,7 @@ demo: setup
 	$(VENV)/bin/fegran reproduce --quick --out results
 
 test: setup
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q $(PYTEST_ARGS)
 
 test-slow: setup
 	$(PY) -m pytest -q -m slow
