@@ -36,10 +36,11 @@ esac
 
 # The Debian archive of the host's own apt sources (deb822 or one-line format).
 mirror=$(
+  set +o pipefail
   { cat /etc/apt/sources.list.d/*.sources 2>/dev/null | awk '/^URIs:/ {print $2}';
     cat /etc/apt/sources.list /etc/apt/sources.list.d/*.list 2>/dev/null \
       | awk '$1 == "deb" {for (i = 2; i <= NF; i++) if ($i ~ /^[a-z]+:\/\//) {print $i; break}}'; } \
-  | grep -E '/debian/?$' | head -n 1)
+  | grep -E '/debian/?$' | head -n 1) || true
 mirror=${mirror:-http://deb.debian.org/debian}
 
 roots=${FEGRAN_ROOTS:-/var/tmp/fegran-roots}
