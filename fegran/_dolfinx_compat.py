@@ -116,7 +116,7 @@ def sparsity_graph(a):
 
 # -- used by fegran.figures_fields (and any pyvista user) ---------------------
 def import_pyvista():
-    """``pyvista`` (off-screen), imported so that VTK does not bind to dolfinx's C++ symbols.
+    """``pyvista`` (off-screen, EGL without a display), imported so that VTK does not bind to dolfinx's C++ symbols.
 
     dolfinx 0.5 sets ``sys.setdlopenflags(RTLD_NOW | RTLD_GLOBAL)`` on import
     and never restores it, so every extension loaded afterwards sees
@@ -132,6 +132,10 @@ def import_pyvista():
     import os
     import sys
 
+    # Without an X display, render through EGL (Mesa's software rasteriser, Debian's
+    # libegl-mesa0) from the start instead of failing over from X with a warning per plot.
+    if not os.environ.get("DISPLAY"):
+        os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
     if "pyvista" not in sys.modules and hasattr(os, "RTLD_DEEPBIND"):
         flags = sys.getdlopenflags()
         sys.setdlopenflags(os.RTLD_NOW | os.RTLD_DEEPBIND)
@@ -147,3 +151,64 @@ def import_pyvista():
     import pyvista
     pyvista.OFF_SCREEN = True
     return pyvista
+
+
+# -- used by tests and io (cell geometry) --------------------------------------
+def geometry_dofmap(mesh) -> np.ndarray:
+    """Geometry dofs of each cell, shape ``(num_cells, nodes_per_cell)``.
+
+    0.5: ``mesh.geometry.dofmap`` is an AdjacencyList (``.array``); 0.9: an ndarray.
+    """
+    dm = mesh.geometry.dofmap
+    if hasattr(dm, "array") and not isinstance(dm, np.ndarray):
+        nodes = len(dm.links(0)) if dm.num_nodes else 0
+        return np.asarray(dm.array).reshape(-1, max(nodes, 1))
+    return np.asarray(dm)
+
+
+# -- used by fegran.problem2d / fegran.solver: the multiplier as a real space ----
+def has_real_space() -> bool:
+    """Whether :func:`real_function_space` can make a space on this stack."""
+    if OLD:
+        return False
+    try:
+        import scifem  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def real_function_space(mesh):
+    """A space of one global real number on ``mesh``, or ``None`` where the stack has none.
+
+    dolfinx 0.5.2 has no real element; on dolfinx >= 0.9 the space comes from
+    scifem (``create_real_functionspace``), when it is installed.
+    """
+    if not has_real_space():
+        return None
+    import scifem
+    return scifem.create_real_functionspace(mesh)
+
+
+def block_matrix(a):
+    """A PETSc matrix for the nested list of compiled bilinear forms ``a`` (blocks of one Mat)."""
+    import dolfinx.fem.petsc as fp
+    return fp.create_matrix_block(a)
+
+
+def block_vector(L):
+    """A PETSc vector for the list of compiled linear forms ``L`` (owned dofs of each block, rank by rank)."""
+    import dolfinx.fem.petsc as fp
+    return fp.create_vector_block(L)
+
+
+def assemble_block_matrix(A, a) -> None:
+    """Assemble the block forms ``a`` into ``A`` (no Dirichlet conditions)."""
+    import dolfinx.fem.petsc as fp
+    fp.assemble_matrix_block(A, a, bcs=[])
+
+
+def assemble_block_vector(b, L, a) -> None:
+    """Assemble the block residual ``L`` into ``b`` (owned entries; no lifting is needed without Dirichlet data)."""
+    import dolfinx.fem.petsc as fp
+    fp.assemble_vector_block(b, L, a, bcs=[])

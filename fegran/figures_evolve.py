@@ -48,9 +48,9 @@ def density_png(evo, path: PathLike, t: float, Yc: Optional[float] = None, n_clu
     ``u_array`` overrides the state (a saved snapshot's local dofs).  Returns
     the path on rank 0, None elsewhere.
     """
-    import pyvista
+    from ._dolfinx_compat import import_pyvista
 
-    pyvista.OFF_SCREEN = True
+    pyvista = import_pyvista()
     arr = evo.u_n.x.array if u_array is None else u_array
     nt = arr[evo.map_n]
     merged = _gather_vtk(evo.V0, nt, evo.comm)

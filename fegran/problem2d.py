@@ -47,7 +47,7 @@ from scipy.interpolate import CubicSpline
 import dolfinx.fem
 import dolfinx.mesh
 
-from ._dolfinx_compat import function_space
+from ._dolfinx_compat import function_space, real_function_space
 from .constitutive import CRSet, get_crs
 from .errors import ParameterError, require_positive
 from .mesh import graded_box
@@ -218,11 +218,16 @@ class SteadyProblem:
         zc = ufl.max_value(z, 1.0 + self.z_guard)      # see the class docstring (z_guard)
         _, F, Q, H = self.crs.ufl(zc)
 
-        # (F20) with the natural walls (F30) and the driving wall (F40); dxdy = D dx deta, dy = D deta
-        R = (F * ufl.inner(grad(z), grad(v)) + L * Q * v) * D * dx \
-            - L * lam * H * v * D * ds(DRIVING_WALL)
-        # (F60): f = (1/Delta) int 1/z dxdy; "- f*dx" is "- f" since the reference area is 1
-        G = (1.0 / D) * (1.0 / z) * D * dx - f * dx
+        def residual(lam, v):
+            """(F20) with the natural walls (F30) and the driving wall (F40); dxdy = D dx deta, dy = D deta."""
+            return (F * ufl.inner(grad(z), grad(v)) + L * Q * v) * D * dx \
+                - L * lam * H * v * D * ds(DRIVING_WALL)
+
+        # (F60): f = (1/Delta) int 1/z dxdy; "- f" integrates to "- f" since the reference area is 1
+        g = (1.0 / D) * (1.0 / z) * D - f
+        R = residual(lam, v)
+        G = g * dx
+        self._residual_of, self._constraint_density, self._dx = residual, g, dx
 
         self.residual_ufl = R
         self.constraint_ufl = G
@@ -251,6 +256,41 @@ class SteadyProblem:
         self.J_lamz_form = form(self.J_lamz_ufl)
         self._func_forms = {k: form(a) for k, a in self._func_ufl.items()}
         self._lazy: Dict[str, object] = {}
+
+    def real_space_forms(self):
+        r"""(F20)-(F60) with ``lam`` a real-space unknown, as dolfinx block forms; ``None`` without a real space.
+
+        Where the stack has a real function space ``R`` (one global dof;
+        :func:`fegran._dolfinx_compat.real_function_space`), ``lam`` is a
+        Function on ``R`` and its test function ``mu`` multiplies the mass
+        constraint, so the whole Newton system is assembled by dolfinx:
+
+        .. math::
+
+            \begin{pmatrix} \partial_z R & \partial_\lambda R \\ \partial_z G & 0 \end{pmatrix},
+            \qquad G(z;\mu) = \mu\,\Big(\frac{1}{\Delta}\int z^{-1}\,dx\,dy - f\Big).   (F60)
+
+        The residual is the same UFL expression as :attr:`residual_ufl`
+        (one definition, with the Function in place of the Constant).
+        Returns ``(lam, L, a)``: the Function, the compiled residual blocks
+        ``[R, G]`` and the Jacobian blocks ``[[J_zz, J_zlam], [J_lamz, None]]``.
+        """
+        if "real" not in self._lazy:
+            R_space = real_function_space(self.mesh)
+            if R_space is None:
+                self._lazy["real"] = None
+            else:
+                lam = dolfinx.fem.Function(R_space, name="lam")
+                v, mu = ufl.TestFunction(self.V), ufl.TestFunction(R_space)
+                dz, dlam = ufl.TrialFunction(self.V), ufl.TrialFunction(R_space)
+                R = self._residual_of(lam, v)
+                G = self._constraint_density * mu * self._dx
+                form = dolfinx.fem.form
+                L = form([R, G])
+                a = form([[ufl.derivative(R, self.z, dz), ufl.derivative(R, lam, dlam)],
+                          [ufl.derivative(G, self.z, dz), None]])
+                self._lazy["real"] = (lam, L, a)
+        return self._lazy["real"]
 
     def lazy_form(self, name: str):
         """Compiled forms that only continuation-type drivers need (JIT on first use).

@@ -39,10 +39,17 @@ Design (why this one):
   ``-fegran_snes_linesearch_type`` ... switch MUMPS LU and GMRES with AMG
   without code changes.  For a Krylov method the bordered matrix has a zero
   diagonal entry (the mass row), which AMG smoothers cannot handle; the
-  presets ``gmres-gamg``/``gmres-hypre`` use ``PCFIELDSPLIT`` (Schur) with
-  ``-pc_fieldsplit_detect_saddle_point``, which finds the scalar split from
-  the zero diagonal -- also on the *reduced* matrices of the
-  bound-constrained SNES, whose index sets change.
+  presets ``gmres-hypre``/``gmres-gamg`` precondition with
+  :class:`BorderedAMG`, which eliminates the border exactly around one AMG
+  V-cycle of ``J_zz`` (also on the *reduced* matrices of the
+  bound-constrained SNES, whose index sets change).
+* **The multiplier as a real space** (``multiplier="real"``).  Where the
+  stack has a real function space (dolfinx >= 0.9 with scifem), ``lam`` can
+  instead be a Function on it and dolfinx assembles the whole block system
+  (:class:`RealSpaceSystem`, :meth:`SteadyProblem.real_space_forms`).  Same
+  layout per rank, same SNES, same presets; a test shows both give the same
+  state to 1e-10.  The bordered system stays the default: it exists on every
+  stack and carries continuation's extra scalars (README: measured costs).
 * **The bound z >= 1** (close packing) is an inequality constraint: the
   default SNES is ``vinewtonrsls`` (reduced-space active set) with lower
   bound 1 on the z entries and (-inf, inf) on the scalars; no clipping.  With
@@ -76,32 +83,140 @@ from petsc4py import PETSc
 import dolfinx.fem
 import dolfinx.fem.petsc
 
-from ._dolfinx_compat import sparsity_graph
-from .errors import ConvergenceError
+from ._dolfinx_compat import (assemble_block_matrix, assemble_block_vector, block_matrix, block_vector,
+                              sparsity_graph)
+from .errors import ConvergenceError, ParameterError
 from .io import write_state          # a leaf module (dolfinx/meshio only), used for the failure dump
 from .problem2d import diff_form
 
 log = logging.getLogger("fegran")
 
-def _schur_fieldsplit(amg: Dict[str, Optional[str]]) -> Dict[str, Optional[str]]:
-    """GMRES on the bordered matrix with a Schur-complement fieldsplit [z | scalars].
+class BorderedAMG:
+    r"""Preconditioner of the bordered matrix: the border eliminated exactly around one AMG V-cycle.
 
-    The splits come from ``detect_saddle_point`` (the scalar rows have a zero
-    diagonal), so they follow the reduced matrices of ``vinewtonrsls``.  The
-    z block gets one AMG V-cycle (``amg``); the m x m Schur complement
-    ``S = -c^T A^{-1} b`` is formed explicitly with one inner solve per
-    column ("full"; "selfp", i.e. ``-c^T diag(A)^{-1} b``, needed 3-4x more
-    GMRES iterations), so Jacobi on it is its exact inverse.
+    The Newton matrix is ``M = [[A, B], [C, D]]`` with ``A = J_zz`` (N x N)
+    and m scalar rows/columns (the multiplier; continuation adds one more).
+    With ``Â^{-1}`` one V-cycle of algebraic multigrid on ``A`` (a fixed
+    linear operator), the block factorisation of ``[[Â, B], [C, D]]`` is
+    applied *exactly*:
+
+    .. math::
+
+        W = Â^{-1} B \quad (m 	ext{ V-cycles, once per Jacobian}), \qquad
+        S = D - C W \quad (m 	imes m),
+
+        u = Â^{-1} r_z, \qquad \delta\mu = S^{-1}(r_\mu - C u), \qquad \delta z = u - W\,\delta\mu,
+
+    so every application costs one V-cycle and m dot products: the same
+    work per Krylov iteration as GMRES + AMG on the plain field equation,
+    and the iteration count of that anchor (``demos/benchmarks/bench_krylov.py``).
+    PETSc's Schur fieldsplit does the same algebra with two inner solves
+    per application ("full" factorisation) and, on PETSc 3.22, fails to form
+    S explicitly with hypre (``PCMatApply_HYPRE_BoomerAMG``); this class
+    uses only ``PCApply``, on every PETSc version.
+
+    Selected by ``-<prefix>pc_type python`` (the presets ``gmres-hypre``,
+    ``gmres-gamg``); the AMG is an ordinary PETSc PC under the options prefix
+    ``<prefix>border_`` (``-fegran_border_pc_type hypre|gamg``).  Under the
+    bound-constrained SNES the operator is the reduced matrix of the
+    inactive set; the scalars are never bounded, and their rows are found
+    in it from SNES's inactive index set.  ``solver`` (set by
+    :class:`SteadySolver`) gives the scalars' global indices and the SNES.
     """
+
+    def __init__(self) -> None:
+        self.solver: Optional["SteadySolver"] = None
+        self.pc0: Optional[PETSc.PC] = None
+
+    def _scalar_rows(self, P: PETSc.Mat) -> np.ndarray:
+        """Global rows of the scalars in ``P`` (the full matrix, or SNES-VI's reduced one)."""
+        full = self.solver.system.scalar_indices()
+        if P.getSize()[0] == self.solver.system.size_global:
+            return full
+        inactive = self.solver.snes.getVIInactiveSet()
+        idx = inactive.getIndices()
+        start = P.getComm().tompi4py().exscan(len(idx)) or 0
+        pos = np.searchsorted(idx, full)
+        found = (pos < len(idx)) & (idx[np.minimum(pos, len(idx) - 1)] == full) if len(idx) else np.zeros(len(full), bool)
+        local = np.where(found, start + pos, -1)
+        return np.asarray(P.getComm().tompi4py().allreduce(local, op=MPI.MAX), dtype=PETSc.IntType)
+
+    def setUp(self, pc: PETSc.PC) -> None:
+        _, P = pc.getOperators()
+        comm = P.getComm()
+        rows = self._scalar_rows(P)
+        r0, r1 = P.getOwnershipRange()
+        own = np.arange(r0, r1, dtype=PETSc.IntType)
+        is_s = np.isin(own, rows)
+        self.isz = PETSc.IS().createGeneral(own[~is_s], comm=comm)
+        self.iss = PETSc.IS().createGeneral(own[is_s], comm=comm)
+        self.local_s = np.flatnonzero(is_s)                  # local positions of this rank's scalars
+        self.order = np.searchsorted(rows, own[is_s])        # ... and which scalar each one is
+        m = len(rows)
+        A = P.createSubMatrix(self.isz, self.isz)
+        B = P.createSubMatrix(self.isz, self.iss)
+        C = P.createSubMatrix(self.iss, self.isz)
+        # a new AMG for every matrix: the active set may change the size, and GAMG keeps
+        # coarse levels of the old size through PCReset
+        if self.pc0 is not None:
+            self.pc0.destroy()
+        self.pc0 = PETSc.PC().create(comm)
+        self.pc0.setOptionsPrefix((pc.getOptionsPrefix() or "") + "border_")
+        self.pc0.setOperators(A)
+        self.pc0.setFromOptions()
+        self.pc0.setUp()
+        self.A = A
+        # W = Â^{-1} B and the rows of C, as vectors on the z layout
+        self.W, self.Crows = [], []
+        e = C.createVecLeft()
+        for j in range(m):
+            b = A.createVecLeft()
+            B.getColumnVector(j, b)
+            w = b.duplicate()
+            self.pc0.apply(b, w)
+            self.W.append(w)
+            e.set(0.0)
+            with e as a:
+                a[self.order == j] = 1.0
+            c = A.createVecRight()
+            C.multTranspose(e, c)
+            self.Crows.append(c)
+        D = np.zeros((m, m))
+        vals = P.getValues(own[is_s], rows) if is_s.any() else np.zeros((0, m))
+        D[self.order] = np.asarray(vals).reshape(-1, m)
+        D = comm.tompi4py().allreduce(D, op=MPI.SUM)
+        self.S = D - np.array([[c.dot(w) for w in self.W] for c in self.Crows])
+        self.m = m
+        B.destroy()
+        C.destroy()
+
+    def _scalars(self, x: PETSc.Vec) -> np.ndarray:
+        out = np.zeros(self.m)
+        out[self.order] = x.array_r[self.local_s]
+        return x.getComm().tompi4py().allreduce(out, op=MPI.SUM)
+
+    def apply(self, pc: PETSc.PC, x: PETSc.Vec, y: PETSc.Vec) -> None:
+        rs = self._scalars(x)
+        xz = x.getSubVector(self.isz)
+        yz = y.getSubVector(self.isz)
+        self.pc0.apply(xz, yz)                                # u = Â^{-1} r_z
+        rhs = rs - np.array([c.dot(yz) for c in self.Crows])
+        dmu = np.linalg.solve(self.S, rhs)
+        for j, w in enumerate(self.W):
+            yz.axpy(-dmu[j], w)                               # dz = u - W dmu
+        x.restoreSubVector(self.isz, xz)
+        y.restoreSubVector(self.isz, yz)
+        with y as a:
+            a[self.local_s] = dmu[self.order]
+
+
+def _krylov(amg: Dict[str, Optional[str]]) -> Dict[str, Optional[str]]:
+    """GMRES on the bordered matrix, preconditioned by :class:`BorderedAMG` with the AMG ``amg``."""
     opts: Dict[str, Optional[str]] = {
         "ksp_type": "gmres", "ksp_rtol": "1e-10", "ksp_atol": "1e-14", "ksp_max_it": "500",
-        "ksp_gmres_restart": "100", "pc_type": "fieldsplit", "pc_fieldsplit_type": "schur",
-        "pc_fieldsplit_detect_saddle_point": None, "pc_fieldsplit_schur_fact_type": "full",
-        "pc_fieldsplit_schur_precondition": "full",
-        "fieldsplit_0_ksp_type": "preonly",
-        "fieldsplit_1_ksp_type": "preonly", "fieldsplit_1_pc_type": "jacobi",
+        "ksp_gmres_restart": "100", "pc_type": "python",      # python: BorderedAMG (SteadySolver attaches it)
     }
-    opts.update({"fieldsplit_0_" + k: v for k, v in amg.items()})
+    opts.update({"border_" + k: v for k, v in amg.items()})
     return opts
 
 
@@ -113,8 +228,8 @@ PRESETS: Dict[str, Dict[str, Optional[str]]] = {
     # 0.007 s at 16k dofs).
     "lu": {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps",
            "mat_mumps_icntl_7": "6"},
-    "gmres-hypre": _schur_fieldsplit({"pc_type": "hypre", "pc_hypre_type": "boomeramg"}),
-    "gmres-gamg": _schur_fieldsplit({"pc_type": "gamg"}),
+    "gmres-hypre": _krylov({"pc_type": "hypre", "pc_hypre_type": "boomeramg"}),
+    "gmres-gamg": _krylov({"pc_type": "gamg"}),
 }
 
 #: SNES defaults.  rtol is tight because the mass constraint (F60) must hold to ~1e-10
@@ -215,6 +330,14 @@ class BorderedSystem:
         self.x = PETSc.Vec().createMPI((self.n_own, self.N + self.m), comm=self.comm)
         self.F = self.x.duplicate()
 
+    @property
+    def size_global(self) -> int:
+        return self.N + self.m
+
+    def scalar_indices(self) -> np.ndarray:
+        """Global indices of the scalar unknowns (the last m rows)."""
+        return self.scalar_rows
+
     # -- matrix ---------------------------------------------------------------
     def _create_matrix(self, im) -> PETSc.Mat:
         """MPIAIJ of size N+m, exactly preallocated, with the z dofmap's local-to-global map."""
@@ -299,6 +422,77 @@ class BorderedSystem:
         P.assemble()
         if J.handle != P.handle:
             J.assemble()
+
+
+class RealSpaceSystem:
+    """PETSc layout of ``[z; lam]`` with ``lam`` in a real function space: dolfinx assembles every block.
+
+    The same interface as :class:`BorderedSystem` (``x``, ``F``, ``A``, ``n``,
+    ``state_to_vec``, ``vec_to_state``, ``residual``, ``jacobian``), built on
+    :meth:`SteadyProblem.real_space_forms`: one block vector whose owned part
+    on each rank is ``[z owned, lam owned]`` (the single lam dof lives on one
+    rank), exactly the layout the bordered system has, so the bounds, the
+    presets and the failure handling of :class:`SteadySolver` are shared.
+    Only the multiplier is supported (continuation's extra scalars need the
+    bordered system).
+    """
+
+    def __init__(self, problem):
+        forms = problem.real_space_forms()
+        if forms is None:
+            raise ParameterError("multiplier", "real", "'border' on this stack (no real function space: "
+                                 "it needs dolfinx >= 0.9 with scifem)")
+        self.problem = problem
+        self.comm: MPI.Comm = problem.comm
+        self.lam_fn, self.L, self.a = forms
+        self.n = problem.V.dofmap.index_map.size_local
+        im_lam = self.lam_fn.function_space.dofmap.index_map
+        self.n_lam = im_lam.size_local                     # 1 on the rank that owns lam, else 0
+        self.is_owner = self.n_lam > 0
+        self.m = 1
+        self.A = block_matrix(self.a)
+        self.x = block_vector(self.L)
+        self.F = block_vector(self.L)
+        # lam sits after the z dofs of the rank that owns it (not last): its global index
+        start = self.x.getOwnershipRange()[0]
+        self._lam_index = self.comm.allreduce(start + self.n if self.is_owner else -1, op=MPI.MAX)
+        self.size_global = self.x.getSize()
+
+    def scalar_indices(self) -> np.ndarray:
+        return np.array([self._lam_index], dtype=PETSc.IntType)
+
+    def state_to_vec(self, x: PETSc.Vec) -> None:
+        self.lam_fn.x.array[:] = self.problem.lam
+        with x as a:
+            a[: self.n] = self.problem.z.x.array[: self.n]
+            a[self.n:] = self.lam_fn.x.array[: self.n_lam]
+
+    def vec_to_state(self, x: PETSc.Vec) -> None:
+        a = x.array_r
+        z = self.problem.z
+        z.x.array[: self.n] = a[: self.n]
+        z.x.scatter_forward()
+        self.lam_fn.x.array[: self.n_lam] = a[self.n: self.n + self.n_lam]
+        self.lam_fn.x.scatter_forward()                    # every rank holds lam as a ghost
+        self.problem.lam = float(self.lam_fn.x.array[0])
+
+    def residual(self, snes, x: PETSc.Vec, F: PETSc.Vec) -> None:
+        self.vec_to_state(x)
+        with F.localForm() as f:
+            f.set(0.0)
+        assemble_block_vector(F, self.L, self.a)
+
+    def jacobian(self, snes, x: PETSc.Vec, J: PETSc.Mat, P: PETSc.Mat) -> None:
+        self.vec_to_state(x)
+        P.zeroEntries()
+        assemble_block_matrix(P, self.a)
+        P.assemble()
+        if J.handle != P.handle:
+            J.assemble()
+
+
+#: How the multiplier lam enters Newton's system (``SteadySolver(multiplier=...)``).
+MULTIPLIERS = ("border", "real")
 
 
 def multiplier_scalar(problem) -> BorderScalar:
@@ -406,17 +600,33 @@ class SteadySolver:
     failure_dir
         Where the last iterate of a failed solve is written (default: a new
         temporary directory).
+    extra_scalars
+        More scalar unknowns with their equations (continuation: Delta).
+    multiplier
+        ``"border"`` (default): ``lam`` as a hand-bordered scalar
+        (:class:`BorderedSystem`); ``"real"``: ``lam`` in a real function
+        space, blocks assembled by dolfinx (:class:`RealSpaceSystem`; needs
+        dolfinx >= 0.9 with scifem).
     """
 
     def __init__(self, problem, preset: str = "lu", options: Optional[Dict[str, object]] = None,
                  prefix: str = "fegran_", bounds: bool = True, failure_dir: Optional[str] = None,
-                 extra_scalars: Sequence[BorderScalar] = ()):
+                 extra_scalars: Sequence[BorderScalar] = (), multiplier: str = "border"):
         if preset not in PRESETS:
             raise ValueError(f"preset must be one of {sorted(PRESETS)}; got {preset!r}")
+        if multiplier not in MULTIPLIERS:
+            raise ParameterError("multiplier", multiplier, " or ".join(MULTIPLIERS))
         self.problem = problem
         self.prefix = prefix
         self.failure_dir = failure_dir
-        self.system = BorderedSystem(problem, [multiplier_scalar(problem), *extra_scalars])
+        self.multiplier = multiplier
+        if multiplier == "real":
+            if extra_scalars:
+                raise ParameterError("multiplier", multiplier, "'border' when extra scalars are unknowns "
+                                     "(continuation)")
+            self.system = RealSpaceSystem(problem)
+        else:
+            self.system = BorderedSystem(problem, [multiplier_scalar(problem), *extra_scalars])
         self.extra_scalars = list(extra_scalars)
 
         opts = dict(SNES_DEFAULTS)
@@ -430,6 +640,14 @@ class SteadySolver:
         snes.setFunction(self.system.residual, self.system.F)
         snes.setJacobian(self.system.jacobian, self.system.A)
         snes.setFromOptions()
+        pc = snes.getKSP().getPC()
+        if pc.getType() == "python":
+            # "-<prefix>pc_type python" is the border preconditioner; it is attached here, not
+            # named by -pc_python_type, because every KSPSetFromOptions (SNES-VI calls it on
+            # its reduced systems) would make a new context from that name, without the solver.
+            if not isinstance(pc.getPythonContext(), BorderedAMG):
+                pc.setPythonContext(BorderedAMG())
+            pc.getPythonContext().solver = self          # the scalars' indices and the VI inactive set
         self.bounded = bounds and snes.getType().startswith("vi")
         if bounds and not self.bounded:
             log.warning("SNES type %s ignores the bound z >= 1 (use vinewtonrsls)", snes.getType())

@@ -86,6 +86,7 @@ def test_triangles_preserved_and_steady_runs_on_the_converted_mesh(fegran_cmd, t
     """The README chain: ``fegran mesh box.msh`` then ``fegran steady --mesh box.xdmf``."""
     from mpi4py import MPI
 
+    from fegran._dolfinx_compat import geometry_dofmap
     from fegran.io import read_mesh
     from fegran.strip import shoot
 
@@ -94,7 +95,7 @@ def test_triangles_preserved_and_steady_runs_on_the_converted_mesh(fegran_cmd, t
     assert p.returncode == 0, p.stderr
     # the same triangles (as sets of centroids) as the arrays written into the .msh
     mesh = read_mesh(tmp_path / "box.xdmf", MPI.COMM_SELF)
-    got = mesh.geometry.x[:, :2][mesh.geometry.dofmap.array.reshape(-1, 3)].mean(axis=1)
+    got = mesh.geometry.x[:, :2][geometry_dofmap(mesh)].mean(axis=1)
     want = pts[tri].mean(axis=1)[:, :2]
     key = lambda c: c[np.lexsort((c[:, 1], c[:, 0]))]  # noqa: E731
     np.testing.assert_allclose(key(got), key(want), atol=1e-14)

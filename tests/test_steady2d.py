@@ -165,6 +165,42 @@ def test_broken_state_lies_on_the_amplitude_parametrised_branch():
     assert q.Yc() == pytest.approx(yc, rel=1e-10) and q.mass_error() < 1e-10
 
 
+@pytest.mark.parametrize("degree", [1, 2])
+def test_real_space_multiplier_gives_the_bordered_state(degree):
+    """lam as a real-space unknown (dolfinx block forms) against the hand-bordered system.
+
+    Two independent assemblies of the same equations (dolfinx assembles the
+    border from the real space's dofmap; the bordered system adds a column
+    and a row by hand): the broken state at Delta = 1.0 must agree to 1e-10.
+    """
+    from fegran._dolfinx_compat import has_real_space
+
+    if not has_real_space():
+        pytest.skip("this stack has no real function space (dolfinx 0.5, or no scifem)")
+    states = {}
+    for mult in ("border", "real"):
+        p = SteadyProblem(L, F_AREA, DELTA_ABOVE, nx=24 // degree, ny=12 // degree, degree=degree)
+        p.initial_guess(perturb=A_BROKEN)
+        res = SteadySolver(p, multiplier=mult).solve()
+        assert res.converged
+        states[mult] = (p.z.x.array.copy(), p.lam, p.Yc(), res.iterations, p.mass_error())
+    (zb, lb, yb, ib, mb), (zr, lr, yr, ir, mr) = states["border"], states["real"]
+    assert abs(yb) > 0.02                                     # a broken state, not the strip
+    assert np.max(np.abs(zr - zb)) < 1e-10 * np.max(np.abs(zb))
+    assert lr == pytest.approx(lb, rel=1e-10) and yr == pytest.approx(yb, rel=1e-9, abs=1e-12)
+    assert max(mb, mr) < 1e-10 and ir == ib                  # same Newton iterates, same count
+
+
+def test_real_space_multiplier_is_refused_where_the_stack_has_none():
+    from fegran._dolfinx_compat import has_real_space
+
+    if has_real_space():
+        pytest.skip("this stack has a real function space")
+    p = SteadyProblem(L, F_AREA, DELTA_BELOW, nx=8, ny=4)
+    with pytest.raises(ParameterError, match="multiplier"):
+        SteadySolver(p, multiplier="real")
+
+
 def test_close_packing_is_a_bound_with_complementarity(tmp_path):
     """Delta = 1.2: the broken state touches close packing; z >= 1 is an active bound, not a clip.
 
@@ -186,6 +222,20 @@ def test_close_packing_is_a_bound_with_complementarity(tmp_path):
     q.initial_guess(perturb=A_BROKEN)
     with pytest.raises(ConvergenceError):
         SteadySolver(q, options={"snes_type": "newtonls"}, bounds=False, failure_dir=str(tmp_path)).solve()
+
+
+@pytest.mark.parametrize("preset", ["gmres-hypre", "gmres-gamg"])
+def test_krylov_presets_on_the_reduced_system_of_an_active_bound(preset):
+    """At Delta = 1.2 the bound z >= 1 is active: SNES-VI hands the Krylov solver reduced matrices.
+
+    The border preconditioner must find the scalar rows inside them (their
+    indices shift with the active set); the state must be LU's.
+    """
+    ref, _ = _solve(1.2, 32, perturb=A_BROKEN)
+    p, r = _solve(1.2, 32, perturb=A_BROKEN, preset=preset)
+    assert r.converged and p.close_packed_dofs() == ref.close_packed_dofs() >= 1
+    assert p.lam == pytest.approx(ref.lam, rel=1e-9) and p.Yc() == pytest.approx(ref.Yc(), rel=1e-8)
+    assert r.linear_iterations < 60 * r.iterations                 # a working preconditioner, not GMRES alone
 
 
 def test_small_amplitude_branch_matches_the_weakly_nonlinear_curve():
@@ -218,17 +268,17 @@ def test_krylov_amg_preset_and_user_options_agree_with_lu():
     # options in the PETSc database under the prefix beat the preset, without code changes
     db = PETSc.Options()
     db["fegran_test_ksp_type"] = "gmres"
-    db["fegran_test_pc_type"] = "fieldsplit"
-    db["fegran_test_pc_fieldsplit_detect_saddle_point"] = None
-    db["fegran_test_pc_fieldsplit_type"] = "schur"
-    db["fegran_test_pc_fieldsplit_schur_precondition"] = "full"
-    db["fegran_test_fieldsplit_0_pc_type"] = "gamg"
+    db["fegran_test_ksp_rtol"] = "1e-10"
+    db["fegran_test_pc_type"] = "python"                          # fegran's border preconditioner
+    db["fegran_test_border_pc_type"] = "gamg"
     try:
         q = SteadyProblem(L, F_AREA, DELTA_BELOW, nx=32, ny=8)
         q.initial_guess()
         s = SteadySolver(q, preset="lu", prefix="fegran_test_")
-        assert (s.ksp_type, s.pc_type) == ("gmres", "fieldsplit")
-        s.solve()
+        assert (s.ksp_type, s.pc_type) == ("gmres", "python")
+        r2 = s.solve()
+        assert s.snes.getKSP().getPC().getPythonContext().pc0.getType() == "gamg"
+        assert r2.linear_iterations > r2.iterations
         assert q.lam == pytest.approx(ref.lam, rel=1e-9)
     finally:
         for k in list(db.getAll()):
@@ -281,11 +331,21 @@ def test_xdmf_on_the_physical_box_read_by_meshio_and_pyvista(tmp_path):
     assert np.allclose(d["psi"], p.crs.psi(d["z"]), rtol=1e-12)
     wall = np.isclose(pts[:, 0], 1.0)
     assert d["T"][wall].mean() == pytest.approx(1.0, rel=1e-2)      # T scaled to the driving wall
-    pv = pytest.importorskip("pyvista")
-    mb = pv.read(str(path))
-    assert {"z", "n", "T", "psi"} <= set(mb.keys())
-    assert mb["z"].bounds[3] == pytest.approx(DELTA_BELOW, rel=1e-6)
-    assert np.allclose(np.sort(mb["z"].point_data["z"]), np.sort(d["z"]), rtol=1e-6)
+    pytest.importorskip("pyvista")
+    # VTK's XDMF reader runs in a child process: the PyPI VTK (Xdmf2 reader, bundled HDF5)
+    # crashes on the HDF5 1.14 files of Debian 13 and must not take the test run with it.
+    code = ("import sys, json, numpy as np, pyvista as pv; mb = pv.read(sys.argv[1]); "
+            "print(json.dumps({'keys': list(mb.keys()), 'ymax': mb['z'].bounds[3], "
+            "'z': np.sort(mb['z'].point_data['z']).tolist()}))")
+    pr = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True, timeout=120)
+    if pr.returncode < 0:
+        pytest.xfail(f"VTK's XDMF reader died with signal {-pr.returncode} (known on Debian 13); "
+                     "pyvista reads fegran's VTK files instead")
+    assert pr.returncode == 0, pr.stderr[-2000:]
+    mb = json.loads(pr.stdout.strip().splitlines()[-1])
+    assert {"z", "n", "T", "psi"} <= set(mb["keys"])
+    assert mb["ymax"] == pytest.approx(DELTA_BELOW, rel=1e-6)
+    assert np.allclose(mb["z"], np.sort(d["z"]), rtol=1e-6)
 
 
 @pytest.mark.parametrize("fmt", ["gmsh22", "gmsh"])

@@ -36,6 +36,9 @@ def register(subparsers) -> None:
                    help="amplitude A of the critical mode added to the strip start (default 0: strip)")
     p.add_argument("--solver", choices=["lu", "gmres-gamg", "gmres-hypre"], default="lu",
                    help="linear-solver preset for the bordered Newton system (PETSc options win)")
+    p.add_argument("--multiplier", choices=["border", "real"], default="border",
+                   help="lam as a hand-bordered scalar (default; every stack) or as a real-space unknown "
+                        "assembled by dolfinx (dolfinx >= 0.9 with scifem)")
     p.add_argument("--petsc-options", default="", metavar="STR",
                    help='extra PETSc options, e.g. "-fegran_snes_monitor -fegran_ksp_type gmres"')
     p.add_argument("--max-it", type=int, default=None, help="SNES iteration limit (default 50)")
@@ -46,6 +49,7 @@ def register(subparsers) -> None:
 
 def _validate(args):
     """All input checks, before anything is built or written (exit code 2 via ParameterError)."""
+    from .._dolfinx_compat import has_real_space
     from ..errors import ParameterError, require_positive
     from ..strip import check_f
 
@@ -59,6 +63,9 @@ def _validate(args):
         raise ParameterError("beta", args.beta, ">= 0")
     if not math.isfinite(args.perturb):
         raise ParameterError("perturb", args.perturb, "finite")
+    if args.multiplier == "real" and not has_real_space():
+        raise ParameterError("multiplier", "real", "'border' on this stack (a real function space needs "
+                             "dolfinx >= 0.9 with scifem)")
     if args.max_it is not None and args.max_it < 1:
         raise ParameterError("max-it", args.max_it, ">= 1")
     if args.mesh is not None and not Path(args.mesh).is_file():
@@ -86,8 +93,9 @@ def run(args) -> int:
                             beta=args.beta, mesh=mesh)
     problem.initial_guess(perturb=args.perturb)     # may raise ParameterError (A too large): nothing written yet
     options = {} if args.max_it is None else {"snes_max_it": args.max_it}
-    solver = SteadySolver(problem, preset=args.solver, options=options, failure_dir=args.out)
-    common = dict(crs=crs.name, L_paper=args.L, perturb=args.perturb, solver=args.solver,
+    solver = SteadySolver(problem, preset=args.solver, options=options, failure_dir=args.out,
+                          multiplier=args.multiplier)
+    common = dict(crs=crs.name, L_paper=args.L, perturb=args.perturb, solver=args.solver, multiplier=args.multiplier,
                   ksp_type=solver.ksp_type, pc_type=solver.pc_type, snes_type=solver.snes.getType(),
                   ranks=MPI.COMM_WORLD.size)
     try:
