@@ -36,6 +36,7 @@ import numpy as np
 import ufl
 from mpi4py import MPI
 from petsc4py import PETSc
+from scipy.integrate import trapezoid
 
 import dolfinx.fem
 import dolfinx.fem.petsc
@@ -153,7 +154,7 @@ class StripFESolver:
         self.z.interpolate(lambda x: c * (1.0 + s * x[0] ** 2))
         zz = self.z.x.array
         xs = self.V.tabulate_dof_coordinates()[self._order, 0]
-        self.lam.value = float(np.trapz(self.crs.Q(zz[self._order]), xs)) / float(self.crs.H(zz[self.i1]))
+        self.lam.value = float(trapezoid(self.crs.Q(zz[self._order]), xs)) / float(self.crs.H(zz[self.i1]))
 
     # -- Newton -----------------------------------------------------------------
     def _bordered(self, b: np.ndarray, c: np.ndarray) -> PETSc.Mat:

@@ -3,6 +3,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.integrate import trapezoid
 
 from fegran.constitutive import get_crs
 from fegran.errors import ParameterError
@@ -42,8 +43,8 @@ def test_strip_state_identities(name):
     x = np.linspace(0.0, 1.0, 20001)
     Z = s.Z_at(x)
     assert np.all(np.diff(Z) > 0)            # dense at the elastic wall x = 0
-    assert np.trapz(1.0 / Z, x) == pytest.approx(0.03, rel=1e-7)
-    assert np.trapz(crs.Q(Z), x) == pytest.approx(s.int_Q, rel=1e-7)
+    assert trapezoid(1.0 / Z, x) == pytest.approx(0.03, rel=1e-7)
+    assert trapezoid(crs.Q(Z), x) == pytest.approx(s.int_Q, rel=1e-7)
     fe = solve_strip_fe(L, 0.03, crs, cells=100, degree=2, initial=s)
     # v = 1 in the weak form: the discrete multiplier equals ∫Q/H(z(1)) exactly (same quadrature)
     assert fe.lam_h == pytest.approx(fe.lam, rel=1e-10)

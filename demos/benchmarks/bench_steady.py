@@ -36,24 +36,30 @@ DEFAULT_NX = [32, 64, 128, 256]          # dofs ~ 1.1e3, 4.2e3, 1.7e4, 6.6e4 (P1
 FULL_NX = [32, 64, 128, 256, 362, 448]   # ... 1.3e5, 2.0e5
 
 
-def worker(nx_list, presets, degree):
-    """Runs inside mpirun: one JSON line per (nx, preset) on rank 0."""
+def worker(nx_list, presets, degree, multipliers):
+    """Runs inside mpirun: one JSON line per (nx, preset, multiplier) on rank 0."""
     from mpi4py import MPI
 
+    from fegran._dolfinx_compat import has_real_space
     from fegran.problem2d import SteadyProblem
     from fegran.solver import SteadySolver
+
+    if not has_real_space():
+        multipliers = [m for m in multipliers if m != "real"]
 
     comm = MPI.COMM_WORLD
     # warm-up: JIT of the forms and of the AMG/MUMPS libraries, not timed
     w = SteadyProblem(CASE["L"], CASE["f"], CASE["delta"], nx=8, ny=4, degree=degree)
     w.initial_guess()
     for pr in presets:
-        SteadySolver(w, preset=pr).solve()
+        for mu in multipliers:
+            w.initial_guess()
+            SteadySolver(w, preset=pr, multiplier=mu).solve()
     for nx in nx_list:
         p = SteadyProblem(CASE["L"], CASE["f"], CASE["delta"], nx=nx, ny=nx // 2, degree=degree)
-        for pr in presets:
+        for pr, mu in [(pr, mu) for pr in presets for mu in multipliers]:
             p.initial_guess(perturb=CASE["perturb"])
-            s = SteadySolver(p, preset=pr)
+            s = SteadySolver(p, preset=pr, multiplier=mu)
             comm.barrier()
             t0 = time.perf_counter()
             try:
@@ -66,7 +72,8 @@ def worker(nx_list, presets, degree):
             sec = comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
             lam_err = abs(p.lam / p.strip.lam - 1.0)
             if comm.rank == 0:
-                print(json.dumps(dict(nx=nx, ndofs=p.ndofs, preset=pr, ranks=comm.size, converged=ok,
+                print(json.dumps(dict(nx=nx, ndofs=p.ndofs, preset=pr if mu == "border" else f"{pr}/real",
+                                      ranks=comm.size, converged=ok,
                                       snes_its=its, ksp_its=lits, seconds=sec, lam_rel_err=lam_err)), flush=True)
 
 
@@ -85,11 +92,13 @@ def main():
     ap.add_argument("--presets", nargs="+", default=["lu", "gmres-hypre", "gmres-gamg"])
     ap.add_argument("--nx", type=int, nargs="+", default=None, help="override the mesh list")
     ap.add_argument("--degree", type=int, default=1)
+    ap.add_argument("--multipliers", nargs="+", default=["border", "real"],
+                    help="lam hand-bordered and/or in a real space (the latter where the stack has one)")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args()
     nx_list = a.nx or (FULL_NX if a.full else DEFAULT_NX)
     if a.worker:
-        worker(nx_list, a.presets, a.degree)
+        worker(nx_list, a.presets, a.degree, a.multipliers)
         return 0
 
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", OMPI_ALLOW_RUN_AS_ROOT="1",
@@ -97,7 +106,7 @@ def main():
     rows = []
     for n in a.ranks:
         cmd = [sys.executable, os.path.abspath(__file__), "--worker", "--degree", str(a.degree),
-               "--presets", *a.presets, "--nx", *map(str, nx_list)]
+               "--presets", *a.presets, "--multipliers", *a.multipliers, "--nx", *map(str, nx_list)]
         if n > 1:
             cmd = ["mpirun", "-n", str(n), *cmd]
         print(f"# running {n} rank(s): {len(nx_list)} meshes x {len(a.presets)} solvers ...", flush=True)
@@ -110,17 +119,18 @@ def main():
 
     print(f"\nSteady 2D, P{a.degree}, L={CASE['L']:g} f={CASE['f']} Delta={CASE['delta']}, start strip + "
           f"{CASE['perturb']:g} * mode; seconds per SNES solve (setup and JIT excluded)\n")
-    hdr = f"{'solver':>12s} {'ranks':>5s} {'ndofs':>8s} {'SNES':>5s} {'KSP':>6s} {'KSP/SNES':>8s} " \
+    hdr = f"{'solver':>16s} {'ranks':>5s} {'ndofs':>8s} {'SNES':>5s} {'KSP':>6s} {'KSP/SNES':>8s} " \
           f"{'seconds':>9s} {'s/SNES it':>9s} {'lam err':>9s}"
     print(hdr)
     print("-" * len(hdr))
     fits = []
-    for pre in a.presets:
+    names = list(dict.fromkeys(r["preset"] for r in rows))
+    for pre in names:
         for n in a.ranks:
             sel = [r for r in rows if r["preset"] == pre and r["ranks"] == n]
             for r in sel:
                 flag = "" if r["converged"] else "  NOT CONVERGED"
-                print(f"{pre:>12s} {n:5d} {r['ndofs']:8d} {r['snes_its']:5d} {r['ksp_its']:6d} "
+                print(f"{pre:>16s} {n:5d} {r['ndofs']:8d} {r['snes_its']:5d} {r['ksp_its']:6d} "
                       f"{r['ksp_its'] / max(r['snes_its'], 1):8.1f} {r['seconds']:9.3f} "
                       f"{r['seconds'] / max(r['snes_its'], 1):9.4f} {r['lam_rel_err']:9.2e}{flag}")
             ok = [r for r in sel if r["converged"]]
@@ -130,7 +140,7 @@ def main():
                          min(r["ndofs"] for r in big) if big else 0, max(r["ndofs"] for r in big) if big else 0))
     print("\nfitted growth exponent b in seconds ~ ndofs^b")
     for pre, n, b, lo, hi in fits:
-        print(f"{pre:>12s} {n:5d} ranks: b = {b:5.2f}   (ndofs {lo} .. {hi})")
+        print(f"{pre:>16s} {n:5d} ranks: b = {b:5.2f}   (ndofs {lo} .. {hi})")
     return 0
 
 
