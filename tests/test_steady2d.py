@@ -404,9 +404,14 @@ def _cli(argv, n=1, timeout=300):
 
 
 @pytest.mark.mpi
-def test_cli_json_serial_and_two_ranks_agree(tmp_path):
+@pytest.mark.parametrize("multiplier", ["border", "real"])
+def test_cli_json_serial_and_two_ranks_agree(tmp_path, multiplier):
+    from fegran._dolfinx_compat import has_real_space
+
+    if multiplier == "real" and not has_real_space():
+        pytest.skip("this stack has no real function space (dolfinx 0.5, or no scifem)")
     argv = ["--f", str(F_AREA), "--delta", str(DELTA_ABOVE), "--perturb", str(A_BROKEN), "--nx", "32",
-            "--ny", "16", "--json"]
+            "--ny", "16", "--multiplier", multiplier, "--json"]
     runs = {}
     for n in (1, 2):
         pr = _cli(argv + ["--out", str(tmp_path / f"n{n}")], n=n)
