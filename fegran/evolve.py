@@ -704,6 +704,7 @@ class EvolveResult:
     series_csv: Optional[str] = None
     series_json: Optional[str] = None
     xdmf: Optional[str] = None
+    vtk: Optional[str] = None    #: the .pvd time series of the snapshots (same fields as the XDMF)
     snapshots: List[dict] = field(default_factory=list)
     config: dict = field(default_factory=dict)
 
@@ -752,6 +753,7 @@ class Runner:
 
     Output directory layout (``out``): ``series.csv``/``series.json`` (one row
     per accepted step), ``density.xdmf`` (snapshots of ``nt`` and ``T``),
+    ``density.pvd`` + ``vtk/`` (the same snapshots as a VTK series, unless ``vtk=False``),
     ``snapshots/`` (the snapshot dofs, from which the XDMF is rebuilt on
     resume), ``checkpoint/`` (``state.json`` + ``rank<r>.npz``; resuming needs
     the same number of MPI ranks), ``result.json``.
@@ -759,8 +761,10 @@ class Runner:
 
     def __init__(self, evo: Evolution, out: Optional[PathLike] = None, checkpoint_every: int = 50,
                  snapshot_every: int = 50, progress: bool = True,
-                 on_snapshot: Optional[Callable[["Runner", dict], None]] = None, prominence: float = 0.1):
+                 on_snapshot: Optional[Callable[["Runner", dict], None]] = None, prominence: float = 0.1,
+                 vtk: bool = True):
         self.evo = evo
+        self.vtk = bool(vtk)
         self.cfg = evo.cfg
         self.comm = evo.comm
         self.out = Path(out) if out is not None else None
@@ -784,6 +788,7 @@ class Runner:
         self.wall_before = 0.0
         self.steps_before = 0
         self._xdmf = None
+        self._vtk = None
 
     # -- step-size control ---------------------------------------------------
     @property
@@ -888,6 +893,12 @@ class Runner:
         self._T_out = dolfinx.fem.Function(self.evo.V0, name="temperature")
         self._xdmf = dolfinx.io.XDMFFile(self.comm, str(self.out / "density.xdmf"), "w")
         self._xdmf.write_mesh(self.evo.msh)
+        if self.vtk:            # the same snapshots as a .pvd series (fegran.io.VTKSeries), rebuilt like the XDMF
+            from .io import VTKSeries
+            self._vtk = VTKSeries(self.out / "density.pvd", self.comm, pieces_dir=self.out / "vtk")
+        else:
+            from .io import remove_vtk_series
+            remove_vtk_series(self.out / "density.pvd", self.comm, pieces_dir=self.out / "vtk")
         if rebuild:             # resume: rewrite the time series from the saved snapshot dofs
             for s in self.snapshots:
                 z = np.load(self.out / "snapshots" / f"snap_{s['index']:05d}_r{self.comm.rank}.npz")
@@ -900,6 +911,8 @@ class Runner:
         self._T_out.x.array[:] = np.exp(u_arr[e.map_p]) * e.crs.t(1.0 / nt)
         compat.xdmf_write_function(self._xdmf, self._nt_out, t)
         compat.xdmf_write_function(self._xdmf, self._T_out, t)
+        if self._vtk is not None:
+            self._vtk.write([self._nt_out, self._T_out], t)
 
     def snapshot(self, diag: dict) -> None:
         if self.out is None:
@@ -1038,19 +1051,20 @@ class Runner:
         last = self.series[-1]
         wall = self.wall_before + (time.perf_counter() - self._t_start)
         steps_all = self.steps_before + (self.step_no - self._step_start)
-        csv = js = xd = None
+        csv = js = xd = vt = None
         if self.out is not None:
             if self.comm.rank == 0:
                 csv, js = _write_series(self.out, self.series)
             csv, js = self.comm.bcast((csv, js), root=0)
             xd = self.out / "density.xdmf"
+            vt = self.out / "density.pvd" if self.vtk else None
         res = EvolveResult(t_end=self.t, steps=self.step_no, rejected=self.rejected, mass0=self.mass0,
                            mass_final=last["mass"], mass_drift=self.max_drift, Yc_final=last["Yc"],
                            n_clusters_final=int(last["n_clusters"]), z_min_final=last["z_min"],
                            rate_final=last["rate"], steady=steady, wall_time=wall,
                            steps_per_second=steps_all / wall if wall > 0 else float("nan"),
                            series_csv=str(csv) if csv else None, series_json=str(js) if js else None,
-                           xdmf=str(xd) if xd else None, snapshots=list(self.snapshots),
+                           xdmf=str(xd) if xd else None, vtk=str(vt) if vt else None, snapshots=list(self.snapshots),
                            config=self.cfg.to_dict())
         if self.out is not None and self.comm.rank == 0:
             write_text_atomic(self.out / "result.json", dumps(res.as_dict(), indent=1))

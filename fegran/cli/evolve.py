@@ -5,7 +5,8 @@ density plus seeded noise, to ``--t-end`` or until the density's relative
 rate of change ``||nt^{k+1} - nt^k||_2/(dt ||nt^{k+1}||_2)`` stays below
 ``--steady-tol`` for three consecutive steps (``--until-steady``).  Writes into
 ``--out``: ``series.csv``/``series.json`` (t, dt, Yc, n_clusters, z_min, mass,
-rate per step), ``density.xdmf`` (snapshots of n/n_c and T), PNGs of the
+rate per step), ``density.xdmf`` (snapshots of n/n_c and T), ``density.pvd``
+(the same snapshots as a VTK time series, pieces in ``vtk/``), PNGs of the
 snapshots, ``clusters.png`` (cluster count, Yc, z_min against t),
 ``checkpoint/`` and ``result.json``.  ``--resume`` continues the run found in
 ``--out``.  Parameters are validated before anything is written (exit 2).
@@ -72,7 +73,7 @@ def cmd_evolve(args) -> int:
                                Yc=rec["Yc"], n_clusters=rec["n_clusters"])
 
     runner = Runner(evo, out=out, checkpoint_every=args.checkpoint_every, snapshot_every=args.snapshot_every,
-                    progress=not args.no_progress, on_snapshot=on_snapshot)
+                    progress=not args.no_progress, on_snapshot=on_snapshot, vtk=args.vtk)
     res = runner.run(t_end=args.t_end if args.t_end is not None else args.t_max,
                      until_steady=args.until_steady, steady_tol=args.steady_tol, resume=args.resume)
     d = res.as_dict()
@@ -124,5 +125,7 @@ def register(subparsers) -> None:
     p.add_argument("--checkpoint-every", type=int, default=50, help="checkpoint every N accepted steps (0: end only)")
     p.add_argument("--snapshot-every", type=int, default=50, help="XDMF/PNG snapshot every N steps (0: first/last)")
     p.add_argument("--no-png", dest="png", action="store_false", help="no PNG snapshots")
+    p.add_argument("--vtk", action=argparse.BooleanOptionalAction, default=True,
+                   help="also write the snapshots as a VTK time series density.pvd (pieces in vtk/)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=cmd_evolve)
