@@ -16,7 +16,9 @@ pseudo-arclength to ``--delta-stop``, folds passed.  See
 
 Output (``--out DIR``): ``branch.csv`` and ``branch.json`` (every point),
 ``branch.png`` (``Yc`` against Delta, ``z_min`` and the close-packed area),
-``end_plus.xdmf`` / ``end_minus.xdmf`` (the last state of each branch).
+``end_plus.xdmf`` / ``end_minus.xdmf`` (the last state of each branch) and the
+same states as VTK, ``end_plus.vtu`` / ``end_minus.vtu`` (``.pvtu`` + one piece
+per rank under MPI; ``--no-vtk``: none).
 ``--json`` prints one object: ``delta_bif`` (null if no pitchfork in the
 window), ``delta_c_1d`` (``pi/k_c`` of the 1D stability problem) and
 ``branch``, a list of points with ``delta, Yc, z_min, stable, lam,
@@ -65,6 +67,8 @@ def register(subparsers) -> None:
                    help="linear-solver preset of the bordered Newton system")
     p.add_argument("--petsc-options", default="", metavar="STR", help="extra PETSc options")
     p.add_argument("--out", default=None, metavar="DIR", help="write the branch table, PNG and end states here")
+    p.add_argument("--vtk", action=argparse.BooleanOptionalAction, default=True,
+                   help="with --out, also write the end states as VTK (end_plus.vtu, ...; default on)")
     p.set_defaults(func=run)
 
 
@@ -124,7 +128,7 @@ def run(args) -> int:
     from petsc4py import PETSc
 
     from ..continuation import DeltaContinuation
-    from ..io import write_json, write_state
+    from ..io import remove_vtk, write_json, write_state, write_vtk
     from ..problem2d import SteadyProblem
     from ..stability import solve_stability
 
@@ -159,11 +163,18 @@ def run(args) -> int:
         d = Path(args.out)
         files = {"csv": str(d / "branch.csv"), "json": str(d / "branch.json"), "png": str(d / "branch.png")}
         _write_csv(d / "branch.csv", [_row(p) for p in points], comm)
+        vtk = {}
         for b in res.branches:
             if b.end_state is not None:
                 driver.set_state(b.end_state)
                 name = "end_plus" if b.sign > 0 else "end_minus"
                 files[name] = str(write_state(d / f"{name}.xdmf", problem))
+                if args.vtk:
+                    vtk[name] = files[name + "_vtk"] = str(write_vtk(d / name, problem))
+        for name in ("end_plus", "end_minus"):
+            if name not in vtk:
+                remove_vtk(d / name, comm)                  # no VTK file of an earlier run beside this one
+        out["vtk"] = vtk if args.vtk else None
         if comm.rank == 0:
             from ..figures_branch import branch_png
 

@@ -40,7 +40,10 @@ def register(subparsers) -> None:
                    help='extra PETSc options, e.g. "-fegran_snes_monitor -fegran_ksp_type gmres"')
     p.add_argument("--max-it", type=int, default=None, help="SNES iteration limit (default 50)")
     p.add_argument("--out", default=None, metavar="DIR",
-                   help="write steady.xdmf (z, n, T, psi on the physical box) and steady.json here")
+                   help="write steady.xdmf (z, n, T, psi on the physical box), steady.vtu and steady.json here")
+    p.add_argument("--vtk", action=argparse.BooleanOptionalAction, default=True,
+                   help="with --out, also write the fields as VTK for pyvista/ParaView: steady.vtu, or steady.pvtu "
+                        "+ one piece per rank under MPI (default on; --no-vtk: XDMF only)")
     p.set_defaults(func=run)
 
 
@@ -74,7 +77,7 @@ def run(args) -> int:
     from petsc4py import PETSc
 
     from ..errors import ConvergenceError
-    from ..io import read_mesh, write_json, write_state
+    from ..io import read_mesh, remove_vtk, vtk_path, write_json, write_state, write_vtk
     from ..problem2d import SteadyProblem
     from ..solver import SteadySolver
 
@@ -107,7 +110,14 @@ def run(args) -> int:
     if args.out is not None:
         d = Path(args.out)
         out["files"] = {"fields": str(d / "steady.xdmf"), "summary": str(d / "steady.json")}
+        out["vtk"] = str(vtk_path(d / "steady", MPI.COMM_WORLD)) if args.vtk else None
+        if args.vtk:
+            out["files"]["vtk"] = out["vtk"]
         write_state(d / "steady.xdmf", problem)
+        if args.vtk:
+            write_vtk(d / "steady", problem)
+        else:
+            remove_vtk(d / "steady", MPI.COMM_WORLD)      # no VTK file of an earlier run beside this one
         write_json(d / "steady.json", out, comm=MPI.COMM_WORLD)
     emit(args, out, human=_human)
     return 0
