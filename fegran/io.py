@@ -158,7 +158,7 @@ def state_functions(problem) -> list:
     return funcs
 
 
-def write_state(path: PathLike, problem, t: float = 0.0) -> Path:
+def write_state(path: PathLike, problem, t: float = 0.0, functions: Optional[list] = None) -> Path:
     """Write z, n = 1/z, T and psi of ``problem`` on the physical box to ``path`` (.xdmf + .h5).
 
     ``problem`` needs ``mesh``, ``z``, ``delta``, ``comm`` and ``fields()``
@@ -166,12 +166,14 @@ def write_state(path: PathLike, problem, t: float = 0.0) -> Path:
     fields are written at the mesh vertices (interpolated to P1): the XDMF
     writer of dolfinx >= 0.6 accepts only the mesh's own degree, and ParaView
     draws linear cells anyway.  Values below close packing (only possible
-    between P2 nodes) are floored at 1 for n, T, psi.  Collective.
+    between P2 nodes) are floored at 1 for n, T, psi.  ``functions``: the
+    output of :func:`state_functions` when it is also written elsewhere (VTK:
+    :func:`write_vtk`), computed once.  Collective.
     """
     path = Path(path)
     comm = problem.comm
     mesh = problem.mesh
-    funcs = state_functions(problem)
+    funcs = state_functions(problem) if functions is None else functions
     with _staged_xdmf(path, comm) as tmp, physical_geometry(mesh, problem.delta):
         with dolfinx.io.XDMFFile(comm, str(tmp), "w") as xdmf:
             xdmf.write_mesh(mesh)
@@ -366,16 +368,17 @@ def write_vtk_functions(path: PathLike, functions, comm: MPI.Comm, t: Optional[f
     return target
 
 
-def write_vtk(path: PathLike, problem) -> Path:
+def write_vtk(path: PathLike, problem, functions: Optional[list] = None) -> Path:
     """Write z, n = 1/z, T and psi of ``problem`` on the physical box as VTK (the state of :func:`write_state`).
 
     Serial: ``name.vtu``; under MPI ``name.pvtu`` + pieces ``name_p<r>.vtu``
     (see :func:`write_vtk_functions`); returns that path.  ``pyvista.read``
     gives one ``UnstructuredGrid`` with point arrays ``z``, ``n``, ``T``,
     ``psi`` (the vertex values, P2 z interpolated to P1 as in the XDMF file).
-    Collective.
+    ``functions``: the output of :func:`state_functions` already computed for
+    :func:`write_state` (the fields are most of the cost).  Collective.
     """
-    funcs = state_functions(problem)
+    funcs = state_functions(problem) if functions is None else functions
     with physical_geometry(problem.mesh, problem.delta):
         return write_vtk_functions(path, funcs, problem.comm)
 

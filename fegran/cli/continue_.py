@@ -128,7 +128,7 @@ def run(args) -> int:
     from petsc4py import PETSc
 
     from ..continuation import DeltaContinuation
-    from ..io import remove_vtk, write_json, write_state, write_vtk
+    from ..io import remove_vtk, state_functions, write_json, write_state, write_vtk
     from ..problem2d import SteadyProblem
     from ..stability import solve_stability
 
@@ -168,9 +168,10 @@ def run(args) -> int:
             if b.end_state is not None:
                 driver.set_state(b.end_state)
                 name = "end_plus" if b.sign > 0 else "end_minus"
-                files[name] = str(write_state(d / f"{name}.xdmf", problem))
+                fields = state_functions(problem)        # one state for both files
+                files[name] = str(write_state(d / f"{name}.xdmf", problem, functions=fields))
                 if args.vtk:
-                    vtk[name] = files[name + "_vtk"] = str(write_vtk(d / name, problem))
+                    vtk[name] = files[name + "_vtk"] = str(write_vtk(d / name, problem, functions=fields))
         for name in ("end_plus", "end_minus"):
             if name not in vtk:
                 remove_vtk(d / name, comm)                  # no VTK file of an earlier run beside this one

@@ -77,7 +77,7 @@ def run(args) -> int:
     from petsc4py import PETSc
 
     from ..errors import ConvergenceError
-    from ..io import read_mesh, remove_vtk, vtk_path, write_json, write_state, write_vtk
+    from ..io import read_mesh, remove_vtk, state_functions, vtk_path, write_json, write_state, write_vtk
     from ..problem2d import SteadyProblem
     from ..solver import SteadySolver
 
@@ -113,9 +113,10 @@ def run(args) -> int:
         out["vtk"] = str(vtk_path(d / "steady", MPI.COMM_WORLD)) if args.vtk else None
         if args.vtk:
             out["files"]["vtk"] = out["vtk"]
-        write_state(d / "steady.xdmf", problem)
+        fields = state_functions(problem)                # one state for both files
+        write_state(d / "steady.xdmf", problem, functions=fields)
         if args.vtk:
-            write_vtk(d / "steady", problem)
+            write_vtk(d / "steady", problem, functions=fields)
         else:
             remove_vtk(d / "steady", MPI.COMM_WORLD)      # no VTK file of an earlier run beside this one
         write_json(d / "steady.json", out, comm=MPI.COMM_WORLD)
