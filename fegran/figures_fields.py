@@ -29,7 +29,10 @@ Inputs, all duck-typed (:func:`density_grid`):
 * a time-dependent run (:class:`fegran.evolve.Evolution`: ``V0, map_n,
   u_n, cfg``), optionally with another dof array (a saved snapshot);
 * the output of :func:`fegran.io.read_fields` ``(points, triangles, data)``
-  or the path of an XDMF file written by :func:`fegran.io.write_state`.
+  or the path of an XDMF file written by :func:`fegran.io.write_state`;
+* a pyvista grid read from fegran's VTK output (``pyvista.read`` of a file of
+  :func:`fegran.io.write_vtk` or a piece of a :class:`fegran.io.VTKSeries`),
+  or the path of such a ``.vtu``/``.pvtu`` file (not collective).
 
 Under MPI the local pieces are gathered on rank 0, which renders; the
 functions return ``None`` on the other ranks.  Collective for dolfinx inputs.
@@ -100,9 +103,22 @@ def density_grid(obj, u_array: Optional[np.ndarray] = None):
     pyvista = compat.import_pyvista()
 
     if isinstance(obj, (str, os.PathLike)):
-        from .io import read_fields
+        if Path(obj).suffix in (".vtu", ".pvtu"):
+            obj = pyvista.read(str(obj))
+        else:
+            from .io import read_fields
 
-        obj = read_fields(obj)
+            obj = read_fields(obj)
+    if isinstance(obj, pyvista.MultiBlock):                   # a time of a .pvd series: its one block
+        obj = obj[0]
+    if isinstance(obj, pyvista.DataSet):                      # fegran's VTK output, read back
+        pd = obj.point_data
+        name = next((k for k in (FIELD, "n", "density") if k in pd), None)
+        if name is None and "z" not in pd:
+            raise ValueError(f"no density in the VTK data (point arrays {list(pd.keys())})")
+        grid = obj.copy()
+        grid.point_data[FIELD] = np.asarray(pd[name], dtype=float) if name else 1.0 / np.asarray(pd["z"], dtype=float)
+        return grid, float(obj.bounds[3] - obj.bounds[2])
     if isinstance(obj, tuple) and len(obj) == 3:              # (points, triangles, {name: values})
         pts, tri, data = obj
         pts = np.asarray(pts, dtype=float)
