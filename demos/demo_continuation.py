@@ -20,7 +20,13 @@
 # - both broken branches ($\pm Y_c$, mirror images) from the pitchfork, by
 #   amplitude steps in $Y_c$ and then pseudo-arclength;
 # - the bifurcation curve $|Y_c|(\Delta)$ against the weakly nonlinear
-#   prediction (MT420) of {py:mod}`fegran.wnl`: the paper's Fig. 3.
+#   prediction (MT420) of {py:mod}`fegran.wnl`: the paper's Fig. 3;
+# - the end states of the two branches as VTK files
+#   (`continuation_end_plus.vtu`, `continuation_end_minus.vtu`; `.pvtu` +
+#   one piece per rank under MPI) with the fields `z`, `n`, `T`, `psi` on
+#   the physical box, read back with `pyvista.read`: the density picture of
+#   the + end state is drawn from its file, and the mirror symmetry of the
+#   two branches is checked on the files.
 #
 # The driver is {py:class}`fegran.continuation.DeltaContinuation`; it takes
 # the {py:class}`~fegran.problem2d.SteadyProblem` and solves its bordered
@@ -66,8 +72,11 @@ from pathlib import Path
 from mpi4py import MPI
 
 from fegran.constitutive import get_crs
+from fegran._dolfinx_compat import import_pyvista
 from fegran.continuation import DeltaContinuation
 from fegran.figures import crs_label, plot_bifurcation_curve
+from fegran.figures_fields import density_png
+from fegran.io import write_vtk
 from fegran.problem2d import SteadyProblem
 from fegran.wnl import wnl_coefficients
 
@@ -163,9 +172,41 @@ if comm.rank == 0:
                                  title=rf"Fig. 3: $Y_c(\Delta)$ at L = {L:g}, f = {f:g} ({crs_label(crs.name)}): "
                                        f"MT420 and 2D continuation ({nx}x{ny} P{degree})")
 say(f"figure: {png}")
+# -
+
+# ### The end states as VTK, read back with pyvista
+#
+# {py:func}`fegran.io.write_vtk` writes the last state of each branch.  From
+# the files: the density of the + end state (the figure), and the mirror
+# symmetry, $n_+(x, y) = n_-(x, \Delta - y)$ at every point.
+
+# +
+vtk = {}
+for b in result.branches:
+    driver.set_state(b.end_state)
+    vtk[b.name] = write_vtk(out / f"continuation_end_{'plus' if b.sign > 0 else 'minus'}", problem)
+say("end states written to " + ", ".join(str(v) for v in vtk.values()))
+png_end = mirror_vtk = None
+if comm.rank == 0:
+    import numpy as np
+    from scipy.spatial import cKDTree
+
+    pv = import_pyvista()
+    g_plus, g_minus = (pv.read(vtk[b.name]) for b in (plus, minus))
+    pm = np.asarray(g_minus.points)
+    dist, idx = cKDTree(np.asarray(g_plus.points)[:, :2]).query(np.column_stack([pm[:, 0], end.delta - pm[:, 1]]))
+    mirror_vtk = float(np.max(np.abs(np.asarray(g_minus.point_data["n"]) - np.asarray(g_plus.point_data["n"])[idx])))
+    say(f"read back with pyvista.read: {g_plus.n_points} points, arrays {list(g_plus.point_data.keys())}; "
+        f"mirror symmetry max |n_-(x, y) - n_+(x, Delta - y)| = {mirror_vtk:.1e} "
+        f"(points matched to {dist.max():.0e})")
+    png_end = density_png(g_plus, out / "continuation_end_plus.png",
+                          f"L = {L:g}, f = {f:g}, Delta = {end.delta:.4g} ({crs_label(crs.name)}; {nx}x{ny} "
+                          f"P{degree}): end of branch +, Yc = {end.Yc:+.4f}")
+    say(f"figure (from {vtk[plus.name].name}): {png_end}")
 say("demo result:", json.dumps({
     "delta_bif": result.delta_bif, "delta_c": w.delta_c, "B": w.B, "yc_coefficient": w.yc_coefficient,
     "delta_end": end.delta, "Yc_end": end.Yc, "Yc_mt420_end": mt_end, "mirror_error": mirror,
     "branch_status": [b.status for b in result.branches], "n_points": [len(b.points) for b in result.branches],
-    "png": str(png), "tiny": tiny, "seconds": time.perf_counter() - t_start}))
+    "png": str(png), "png_end": str(png_end), "vtk": {k: str(v) for k, v in vtk.items()},
+    "mirror_error_vtk": mirror_vtk, "tiny": tiny, "seconds": time.perf_counter() - t_start}))
 # -

@@ -29,11 +29,15 @@
 #   here, P1 in $z = 1/n$ there), so the states agree to discretisation
 #   error, not to round-off.
 #
-# The snapshots are rendered off-screen with pyvista into an animation:
-# a GIF if `imageio` is installed (the `viz` extra), an MP4 if an ffmpeg
-# encoder is, else only the PNG strip of snapshots that is always written.
-# The fields are also in `evolve/density.xdmf` (a time series for
-# ParaView).
+# The run writes its snapshots (fields `density` $= n/n_c$ and
+# `temperature` on the physical box) as a VTK time series,
+# `evolve/density.pvd`, one `.vtu` per time in `evolve/vtk/` (`.pvtu` + one
+# piece per rank under MPI), and as XDMF, `evolve/density.xdmf`.  The
+# animation is made from the VTK series read back with pyvista
+# (`pyvista.get_reader`, the reader behind `pyvista.read` for a `.pvd`):
+# each frame is rendered off-screen into a GIF if `imageio` is installed (the
+# `viz` extra), an MP4 if an ffmpeg encoder is, else only the PNG strip of
+# snapshots that is always written.
 #
 #     .venv/bin/python demos/demo_evolve.py [--tiny] [--out DIR] [--movie auto|gif|mp4|png]
 #
@@ -82,6 +86,7 @@ import numpy as np
 from mpi4py import MPI
 from scipy.spatial import cKDTree
 
+from fegran._dolfinx_compat import import_pyvista
 from fegran.constitutive import get_crs
 from fegran.evolve import EvolveConfig, Evolution, Runner
 from fegran.figures import crs_label
@@ -128,30 +133,19 @@ say(f"L = {L:g}, f = {f:g} ({crs.name} CRs): Delta_c = {st.delta_c:.4g}; Delta =
 #
 # `EvolveConfig` holds everything that defines the trajectory; `Evolution`
 # builds mesh, spaces, forms and the Newton solver; `Runner` does the
-# adaptive time stepping (local-error control), diagnostics, snapshots and
-# checkpoints.  The callback `on_snapshot` collects a pyvista grid of the
-# density at every snapshot (gathered on rank 0).
+# adaptive time stepping (local-error control), diagnostics, snapshots
+# (XDMF and the VTK series) and checkpoints.
 
 # +
 cfg = EvolveConfig(L=crs.convert_L(L), f=f, delta=delta, crs=crs, nx=nx, D=1.0e4, noise=0.05, seed=1)
 evo = Evolution(cfg, comm)
-frames, times = [], []
-
-
-def on_snapshot(runner, rec):
-    grid, _ = density_grid(runner.evo)          # collective; None on ranks > 0
-    if grid is not None:
-        frames.append(grid)
-        times.append((rec["t"], rec["Yc"]))
-
-
 run_dir = out / "evolve"
 if comm.rank == 0 and run_dir.exists():
     shutil.rmtree(run_dir)                      # a fresh run each time
 comm.barrier()
-runner = Runner(evo, out=run_dir, checkpoint_every=0, snapshot_every=snapshot_every, progress=False,
-                on_snapshot=on_snapshot)
+runner = Runner(evo, out=run_dir, checkpoint_every=0, snapshot_every=snapshot_every, progress=False)
 res = runner.run(t_end=t_end)
+say(f"snapshots: {len(res.snapshots)} times in {res.vtk} (VTK series) and {res.xdmf}")
 say(f"{cfg.nx} x {cfg.ny} P1 x P1, t = {res.t_end:g} in {res.steps} steps ({res.rejected} rejected), "
     f"{res.wall_time:.1f} s")
 say(f"final: Yc = {res.Yc_final:+.5f}, clusters = {res.n_clusters_final}, z_min = {res.z_min_final:.4g}, "
@@ -206,14 +200,27 @@ say(f"steady solver from the final state: {newton.iterations} Newton steps, Yc =
     f"max |n_run - n_steady| = {n_diff:.1e}")
 # -
 
-# ### The animation
+# ### The animation, from the VTK series
 #
-# Same colour limits for every frame (the range over all frames), so that
-# the colours compare across time; the driving wall $x = 1$ is the red line.
+# Rank 0 reads `density.pvd` back with pyvista: its times are those of the
+# run's snapshots, exactly; each time is one `UnstructuredGrid` with the
+# point arrays `density` and `temperature`.  Same colour limits for every
+# frame (the range over all frames), so that the colours compare across
+# time; the driving wall $x = 1$ is the red line.
 
 # +
 movie = None
 if comm.rank == 0:
+    pv = import_pyvista()
+    reader = pv.get_reader(res.vtk)
+    Yc_at = {s["t"]: s["Yc"] for s in res.snapshots}
+    frames, times = [], []
+    for t in reader.time_values:
+        reader.set_active_time_value(t)
+        frames.append(density_grid(reader.read())[0])        # the density point array of the file
+        times.append((t, Yc_at[t]))
+    say(f"read back {Path(res.vtk).name} with pyvista: {reader.number_time_points} times, point arrays "
+        f"{list(reader.read()[0].point_data.keys())}")
     head = f"L = {L:g}, f = {f:g}, Delta = {delta:g} ({crs_label(crs.name)}, D = {cfg.D:g}, {cfg.nx}x{cfg.ny} P1)"
     titles = [f"{head}: t = {t:.3g}, Yc = {yc:+.3f}" for t, yc in times]
     short = [f"t = {t:.3g}, Yc = {yc:+.3f}" for t, yc in times]
@@ -233,5 +240,6 @@ say("demo result:", json.dumps({
     "mass_drift": res.mass_drift, "rate_final": res.rate_final, "delta_c": st.delta_c,
     "growth_rate": rate_run, "growth_rate_quasistatic": rate_qs,
     "movie": movie["movie"], "movie_format": movie["format"], "strip": movie["strip"], "frames": movie["frames"],
-    "xdmf": res.xdmf, "tiny": tiny, "seconds": time.perf_counter() - t_start}))
+    "xdmf": res.xdmf, "vtk": res.vtk, "vtk_times": comm.bcast([t for t, _ in times] if comm.rank == 0 else None),
+    "snapshot_times": [s["t"] for s in res.snapshots], "tiny": tiny, "seconds": time.perf_counter() - t_start}))
 # -

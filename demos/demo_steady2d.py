@@ -24,10 +24,13 @@
 # shows both.  The broken state's centre of mass is compared with the weakly
 # nonlinear prediction (MT420) of {py:mod}`fegran.wnl`.
 #
-# The state is written as XDMF (fields `z`, `n = 1/z`, `T`, `psi` on the
-# physical box; open `steady2d.xdmf` in ParaView with the Xdmf3 reader) and
-# drawn off-screen with pyvista as the density $n/n_c$ with the driving wall
-# marked.
+# The state is written twice, with the fields `z`, `n = 1/z` (the density
+# $n/n_c$), `T`, `psi` on the physical box: as XDMF (`steady2d.xdmf` + `.h5`,
+# for ParaView's Xdmf3 reader) and as VTK (`steady2d.vtu`; under MPI
+# `steady2d.pvtu` with one piece `steady2d_p<rank>.vtu` per rank), which
+# `pyvista.read` opens as one `UnstructuredGrid` with those point arrays.
+# The figure is drawn from the VTK file read back with `pyvista.read`: the
+# density $n/n_c$, rendered off-screen, with the driving wall marked.
 #
 #     .venv/bin/python demos/demo_steady2d.py [--tiny] [--out DIR]
 #     mpirun -n 2 .venv/bin/python demos/demo_steady2d.py --tiny
@@ -70,7 +73,8 @@ from mpi4py import MPI
 from fegran.constitutive import get_crs
 from fegran.figures import crs_label
 from fegran.figures_fields import density_png
-from fegran.io import read_fields, write_state
+from fegran._dolfinx_compat import import_pyvista
+from fegran.io import read_fields, state_functions, write_state, write_vtk
 from fegran.problem2d import SteadyProblem
 from fegran.solver import SteadySolver
 from fegran.stability import solve_stability
@@ -92,7 +96,7 @@ def say(*a):
 # so the discrete problem has the pitchfork's symmetry exactly.
 
 # +
-parser = argparse.ArgumentParser(description="one 2D steady state, XDMF + PNG (demo)")
+parser = argparse.ArgumentParser(description="one 2D steady state, XDMF + VTK + PNG (demo)")
 parser.add_argument("--tiny", action="store_true", help="coarse and fast (seconds)")
 parser.add_argument("--out", default=str(Path(__file__).resolve().parent / "output"), help="output directory")
 args, _ = parser.parse_known_args()
@@ -157,22 +161,42 @@ say(f"MT420: B = {w.B:.4g} ({w.bifurcation}), |Yc| = {Yc_wnl:.5f}; 2D FE |Yc| = 
     f"({100 * (abs(d['Yc']) / Yc_wnl - 1):+.1f} %)")
 # -
 
-# ### Output: XDMF for ParaView and a PNG
+# ### Output: XDMF and VTK files, and a PNG drawn from the VTK file
 #
-# {py:func}`fegran.io.write_state` writes the fields on the physical box
-# (atomically: the `.xdmf` appears only when its `.h5` is complete).  The
-# picture is made from the problem directly; {py:func}`density_png`
-# gathers the mesh on rank 0 under MPI.
+# {py:func}`fegran.io.state_functions` evaluates the output fields once;
+# {py:func}`fegran.io.write_state` writes them as XDMF (atomically: the
+# `.xdmf` appears only when its `.h5` is complete) and
+# {py:func}`fegran.io.write_vtk` as VTK (each piece atomically, the `.pvtu`
+# after its pieces).  Both hold the physical box $y = \Delta\eta$.
 
 # +
-xdmf = write_state(out / "steady2d.xdmf", problem)
-png = density_png(problem, out / "steady2d_density.png",
-                  f"L = {L:g}, f = {f:g}, Delta = {delta:g} ({crs_label(crs.name)}; {nx}x{ny} P1): "
-                  f"broken steady state, Yc = {d['Yc']:+.4f}")
-say(f"wrote {xdmf} (+ .h5) and {png}")
+fields = state_functions(problem)
+xdmf = write_state(out / "steady2d.xdmf", problem, functions=fields)
+vtk = write_vtk(out / "steady2d", problem, functions=fields)
+say(f"fields written to {xdmf} (+ .h5, XDMF) and {vtk} (VTK{', one piece per rank' if comm.size > 1 else ''})")
 # -
 
-# Reading the file back (meshio) gives the same density:
+# The figure: rank 0 reads the VTK file back with pyvista and draws its
+# `n` array ({py:func}`density_png` takes the pyvista grid).
+
+# +
+png = vtk_info = None
+if comm.rank == 0:
+    pv = import_pyvista()
+    grid = pv.read(vtk)                      # one UnstructuredGrid, point arrays z, n, T, psi
+    vtk_info = {"type": type(grid).__name__, "points": grid.n_points, "cells": grid.n_cells,
+                "arrays": list(grid.point_data.keys()), "n_max": float(grid.point_data["n"].max()),
+                "height": float(grid.bounds[3])}
+    say(f"read back {vtk.name} with pyvista.read: {vtk_info['type']}, {grid.n_points} points, {grid.n_cells} "
+        f"cells, point arrays {vtk_info['arrays']}, max n/n_c = {vtk_info['n_max']:.4g}, "
+        f"box height {vtk_info['height']:g}")
+    png = density_png(grid, out / "steady2d_density.png",
+                      f"L = {L:g}, f = {f:g}, Delta = {delta:g} ({crs_label(crs.name)}; {nx}x{ny} P1): "
+                      f"broken steady state, Yc = {d['Yc']:+.4f}")
+    say(f"figure (from {vtk.name}): {png}")
+# -
+
+# Reading the XDMF file back (meshio) gives the same density:
 
 # +
 if comm.rank == 0:
@@ -183,5 +207,6 @@ if comm.rank == 0:
 say("demo result:", json.dumps({
     "Yc": d["Yc"], "Yc_small_start": Yc_small, "Yc_mt420": Yc_wnl, "delta_c": st.delta_c, "z_min": d["z_min"],
     "mass_error": d["mass_error"], "lam": d["lam"], "ndofs": d["ndofs"], "ranks": comm.size,
-    "xdmf": str(xdmf), "png": str(png), "tiny": tiny, "seconds": time.perf_counter() - t_start}))
+    "xdmf": str(xdmf), "vtk": str(vtk), "vtk_read": vtk_info, "png": str(png), "tiny": tiny,
+    "seconds": time.perf_counter() - t_start}))
 # -

@@ -22,6 +22,11 @@
 # - the marginal curve $\Delta_c(f)$ at $\mathcal{L} = 1.25\cdot10^4$ (the
 #   left curve of the paper's Fig. 1), as a PNG.
 #
+# The FE strip state and its critical mode are written as a VTK file,
+# `strip_state.vtu` (the P2 nodes of the 1D mesh, point arrays `z`, `n`,
+# `Y`); the figure of the state is drawn from that file, read back with
+# `pyvista.read`.
+#
 # Run it with the project's interpreter:
 #
 #     .venv/bin/python demos/demo_strip_stability.py [--tiny] [--out DIR]
@@ -78,8 +83,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from mpi4py import MPI  # noqa: E402
 
+import dolfinx.fem  # noqa: E402
+
+from fegran._dolfinx_compat import import_pyvista  # noqa: E402
 from fegran.constitutive import get_crs  # noqa: E402
 from fegran.figures import crs_label, marginal_curve_png  # noqa: E402
+from fegran.io import write_vtk_functions  # noqa: E402
 from fegran.stability import delta_c_crossings, instability_interval, marginal_curve, solve_stability  # noqa: E402
 from fegran.strip import shoot  # noqa: E402
 from fegran.strip_fe import errors_against, solve_strip_fe  # noqa: E402
@@ -151,24 +160,53 @@ say(f"at the paper's f = {f_paper:g}: sigma_min = {st_paper.sigma_min:+.4g} -> "
          "the strip is linearly stable (the paper reports Delta_c ~ 1.28: the known fidelity gap, model.md)"))
 # -
 
-# A picture of the state and its critical mode: density $n/n_c = 1/Z$
-# (log scale: it falls by two decades from the cluster to the driving wall)
-# and the eigenfunction $Y(x)$, normalised $Y(0) = 1$ (F140).
+# ### The fields as VTK
+#
+# The FE state $z_h$ (P2), the density $n/n_c = 1/z_h$ and the critical
+# mode $Y$ at the same nodes, as one VTK file of the 1D mesh (Lagrange
+# curve cells) by {py:func}`fegran.io.write_vtk_functions`.  The 1D problems
+# live on `MPI.COMM_SELF`: rank 0 writes.
+
+# +
+V = fe.z_h.function_space
+fields = {"z": fe.z_h.x.array, "n": 1.0 / fe.z_h.x.array, "Y": st.Y_at(V.tabulate_dof_coordinates()[:, 0])}
+funcs = []
+for name, values in fields.items():
+    u = dolfinx.fem.Function(V, name=name)
+    u.x.array[:] = values
+    funcs.append(u)
+vtk_strip = write_vtk_functions(out / "strip_state", funcs, MPI.COMM_SELF) if rank0 else None
+say(f"strip state and critical mode written to {vtk_strip}")
+# -
+
+# A picture of the state and its critical mode, from the VTK file: density
+# $n/n_c = 1/Z$ (log scale: it falls by two decades from the cluster to the
+# driving wall) and the eigenfunction $Y(x)$, normalised $Y(0) = 1$ (F140),
+# against the shooting solution.
 
 # +
 png_strip = out / "strip_state.png"
 x = np.linspace(0.0, 1.0, 401)
+vtk_read = None
 if rank0:
+    grid = import_pyvista().read(vtk_strip)              # UnstructuredGrid: the nodes, arrays z, n, Y
+    order = np.argsort(grid.points[:, 0])
+    xv = grid.points[order, 0]
+    nv, Yv = (np.asarray(grid.point_data[k])[order] for k in ("n", "Y"))
+    vtk_read = {"points": int(grid.n_points), "arrays": list(grid.point_data.keys()),
+                "max_n_error": float(np.max(np.abs(nv - 1.0 / strip.Z_at(xv))))}
+    say(f"read back {vtk_strip.name} with pyvista.read: {grid.n_points} nodes, arrays {vtk_read['arrays']}; "
+        f"max |n_h - 1/Z_shooting| at the nodes = {vtk_read['max_n_error']:.1e}")
     fig, ax = plt.subplots(figsize=(6.0, 3.8))
     ax.semilogy(x, 1.0 / strip.Z_at(x), "k-", lw=1.5, label="shooting")
-    ax.semilogy(fe.x, 1.0 / fe.Z, "o", ms=2.5, mfc="none", color="C0", label=f"FE, P2, {cells} cells (nodes)")
+    ax.semilogy(xv, nv, "o", ms=2.5, mfc="none", color="C0", label=f"FE, P2, {cells} cells (nodes, {vtk_strip.name})")
     ax.axvline(1.0, color="red", lw=3)
     ax.text(0.985, 0.5, "driving wall x = 1", color="red", rotation=90, ha="right", va="center",
             transform=ax.get_xaxis_transform())
     ax.set_xlabel(r"$x / L_x$  (elastic wall at $x = 0$)")
     ax.set_ylabel(r"density $n/n_c = 1/Z(x)$")
     bx = ax.twinx()
-    bx.plot(x, st.Y_at(x), "C2--", lw=1.2, label=r"critical mode $Y(x)$, $Y(0)=1$")
+    bx.plot(xv, Yv, "C2--", lw=1.2, label=r"critical mode $Y(x)$, $Y(0)=1$ (nodes)")
     bx.set_ylabel(r"$Y(x)$ (F130-F150)", color="C2")
     h1, l1 = ax.get_legend_handles_labels()
     h2, l2 = bx.get_legend_handles_labels()
@@ -211,5 +249,6 @@ say("demo result:", json.dumps({
     "z0_shooting": strip.z0, "z0_fe": fe.z0, "lam_shooting": strip.lam, "lam_fe": fe.lam_h,
     "sigma_min": st.sigma_min, "delta_c": st.delta_c, "sigma_min_paper_f": st_paper.sigma_min,
     "f1": f1, "f2": f2, "f_star": f_star, "png": [str(png_strip), str(png_curve)],
+    "vtk": str(vtk_strip) if rank0 else None, "vtk_read": vtk_read,
     "tiny": tiny, "seconds": seconds}))
 # -

@@ -9,7 +9,10 @@ with references that do not come from the demo's own method:
 * steady 2D: the weakly nonlinear prediction MT420 (1D ODEs) and serial vs MPI;
 * continuation: the 1D critical aspect ratio, MT420, the mirror symmetry of the branches;
 * time-dependent: exact mass conservation, the quasi-static growth rate of
-  ``fegran.stability2d``, and the steady solver started from the final state.
+  ``fegran.stability2d``, and the steady solver started from the final state;
+* every demo's VTK output, read here with pyvista: against shooting (strip),
+  the XDMF file beside it (steady), the mirror symmetry (continuation), the
+  snapshot times of the run (time-dependent).
 
 ``env=dict(os.environ)``: mpirun started from a process that has initialised MPI
 exits 1 silently unless it gets the environment explicitly.
@@ -76,6 +79,18 @@ def test_demo_strip_stability(tmp_path):
     assert d["f1"] < lo < 0.030 < hi < d["f2"]
     for p in d["png"]:
         assert_png(p)
+    # the VTK file the figure is drawn from: the FE nodes against shooting
+    from fegran._dolfinx_compat import import_pyvista
+    from fegran.constitutive import get_crs
+    from fegran.strip import shoot
+
+    assert d["vtk"] == str(tmp_path / "strip_state.vtu")
+    grid = import_pyvista().read(d["vtk"])
+    x = np.asarray(grid.points)[:, 0]
+    Z = shoot(12500.0, 0.030, get_crs("grossman")).Z_at(x)
+    np.testing.assert_allclose(grid.point_data["z"], Z, rtol=2e-6)
+    np.testing.assert_allclose(grid.point_data["n"], 1.0 / np.asarray(grid.point_data["z"]), rtol=1e-15)
+    assert np.asarray(grid.point_data["Y"])[np.argmin(x)] == pytest.approx(1.0, abs=1e-6)   # Y(0) = 1 (F140)
 
 
 # --------------------------------------------------------------------------- steady 2D
@@ -101,6 +116,20 @@ def _check_steady(d: dict, out: Path) -> None:
     assert pts[:, 1].max() == pytest.approx(1.0)                  # physical box, Delta = 1
     assert data["n"].max() == pytest.approx(1.0 / d["z_min"], rel=1e-9)
     assert_png(d["png"])
+    # the VTK file (the figure's source): one UnstructuredGrid with the XDMF file's fields
+    from scipy.spatial import cKDTree
+
+    from fegran._dolfinx_compat import import_pyvista
+
+    pv = import_pyvista()
+    vtk = Path(d["vtk"])
+    assert vtk == out / ("steady2d.vtu" if d["ranks"] == 1 else "steady2d.pvtu")
+    grid = pv.read(vtk)
+    assert isinstance(grid, pv.UnstructuredGrid) and d["vtk_read"]["type"] == "UnstructuredGrid"
+    dist, idx = cKDTree(pts[:, :2]).query(np.asarray(grid.points)[:, :2])
+    assert dist.max() < 1e-14
+    for name in ("z", "n", "T", "psi"):
+        np.testing.assert_allclose(grid.point_data[name], data[name][idx], rtol=1e-14, atol=0, err_msg=name)
 
 
 def test_demo_steady2d(steady_serial):
@@ -130,6 +159,21 @@ def test_demo_continuation(tmp_path):
     # MT420 at the end of the branch (Delta/Delta_c = 1.13): -8 % on the tiny mesh
     assert d["Yc_end"] > 0 and abs(d["Yc_end"] / d["Yc_mt420_end"] - 1.0) < 0.15
     assert_png(d["png"])
+    assert_png(d["png_end"])
+    # the end states as VTK: the physical box at Delta_end, mirror images of each other
+    from scipy.spatial import cKDTree
+
+    from fegran._dolfinx_compat import import_pyvista
+
+    pv = import_pyvista()
+    gp, gm = pv.read(d["vtk"]["+"]), pv.read(d["vtk"]["-"])
+    assert Path(d["vtk"]["+"]) == tmp_path / "continuation_end_plus.vtu"
+    pm = np.asarray(gm.points)
+    assert pm[:, 1].max() == pytest.approx(d["delta_end"], rel=1e-14)
+    dist, idx = cKDTree(np.asarray(gp.points)[:, :2]).query(np.column_stack([pm[:, 0], d["delta_end"] - pm[:, 1]]))
+    assert dist.max() < 1e-12
+    np.testing.assert_allclose(gm.point_data["n"], np.asarray(gp.point_data["n"])[idx], rtol=1e-9)
+    assert np.ptp(gp.point_data["n"]) > 0.1
 
 
 # --------------------------------------------------------------------------- time-dependent
@@ -144,6 +188,14 @@ def test_demo_evolve(tmp_path):
     assert abs(d["Yc_final"]) > 0.03 and abs(d["Yc_final"] / d["Yc_steady"] - 1.0) < 0.05
     assert Path(d["xdmf"]).is_file()
     assert_png(d["strip"])
+    # the VTK series the animation is made from: the run's snapshot times, exactly
+    from fegran._dolfinx_compat import import_pyvista
+
+    assert d["vtk"] == str(tmp_path / "evolve" / "density.pvd")
+    reader = import_pyvista().get_reader(d["vtk"])
+    snapshots = json.loads((tmp_path / "evolve" / "result.json").read_text())["snapshots"]
+    assert list(reader.time_values) == [s["t"] for s in snapshots] == d["vtk_times"]
+    assert len(d["vtk_times"]) == d["frames"]
     try:
         import imageio.v3 as iio
     except ImportError:
