@@ -1,4 +1,4 @@
-"""Output: XDMF fields on the physical box, JSON tables, gmsh mesh conversion; all writes atomic.
+"""Output: XDMF and VTK fields on the physical box, JSON tables, gmsh mesh conversion; all writes atomic.
 
 *Atomic* means a reader never sees a half-written file: every file is written
 under a temporary name in the target directory and renamed into place
@@ -19,6 +19,13 @@ Delta*eta``.  Readers:
   carrying its array as point data.
 * meshio: ``meshio.read`` refuses dolfinx files ("Only supports one grid");
   :func:`read_fields` uses ``meshio.xdmf.TimeSeriesReader``, which works.
+
+The same state as VTK (:func:`write_vtk`, from the same
+:func:`state_functions`): ``name.vtu`` serially, ``name.pvtu`` + one piece
+``name_p<rank>.vtu`` per rank under MPI; ``pyvista.read`` gives one
+``UnstructuredGrid`` with the point arrays ``z``, ``n``, ``T``, ``psi``.  Time
+series (the snapshots of ``fegran evolve``): :class:`VTKSeries`, a ``.pvd``
+collection of such files, read with ``pyvista.get_reader``.
 
 This module depends on no other fegran module (it only needs duck-typed
 problem objects), so every layer may use it, including the solver, which
