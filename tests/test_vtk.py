@@ -232,3 +232,46 @@ def test_two_ranks_pvtu_and_series(tmp_path):
     # a serial write under the same name replaces the .pvtu and its pieces by one .vtu
     write_vtk(tmp_path / "state", prob)
     assert sorted(q.name for q in tmp_path.glob("state*")) == ["state.vtu"]
+
+
+def test_cli_continue_end_states_vtk(tmp_path, fegran_cmd):
+    """``fegran continue --out``: end_plus/end_minus.vtu hold the XDMF end states, mirror images on the box."""
+    from fegran.io import read_fields
+
+    out = tmp_path / "c"
+    p = subprocess.run(fegran_cmd + ["continue", "--f", "0.03", "--delta-start", "0.75", "--delta-stop", "0.9",
+                                     "--nx", "10", "--ny", "4", "--stability", "none", "--out", str(out), "--json"],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    d = json.loads(p.stdout)
+    assert d["vtk"] == {"end_plus": str(out / "end_plus.vtu"), "end_minus": str(out / "end_minus.vtu")}
+    grids = {k: pv.read(v) for k, v in d["vtk"].items()}
+    delta_end = {b: max(q["delta"] for q in d["branch"] if q["branch"] == b) for b in ("+", "-")}
+    for name, b in (("end_plus", "+"), ("end_minus", "-")):
+        g = grids[name]
+        pts, _, data = read_fields(out / f"{name}.xdmf")
+        assert np.asarray(g.points)[:, 1].max() == pytest.approx(delta_end[b], rel=1e-14)
+        dist, idx = cKDTree(pts[:, :2]).query(np.asarray(g.points)[:, :2])
+        assert dist.max() < 1e-14
+        np.testing.assert_allclose(g.point_data["n"], data["n"][idx], rtol=1e-14, atol=0)
+    # the two end states are mirror images (same Delta): n_-(x, y) = n_+(x, Delta - y)
+    gp, gm = grids["end_plus"], grids["end_minus"]
+    pm = np.asarray(gm.points)
+    _, idx = cKDTree(np.asarray(gp.points)[:, :2]).query(np.column_stack([pm[:, 0], delta_end["-"] - pm[:, 1]]))
+    np.testing.assert_allclose(gm.point_data["n"], np.asarray(gp.point_data["n"])[idx], rtol=1e-8)
+    assert np.abs(np.asarray(gm.point_data["n"]) - np.asarray(gp.point_data["n"])).max() > 1e-3   # not symmetric
+
+
+def test_evolve_resume_rebuilds_the_series(tmp_path):
+    """An interrupted run resumed from its checkpoint: its .pvd lists exactly the snapshots of the run."""
+    from fegran.evolve import EvolveConfig, Evolution, Runner
+
+    cfg = EvolveConfig(L=L_PAPER, f=0.03, delta=1.2, nx=6, ny=6, seed=2, noise=0.05)
+    out = tmp_path / "run"
+    Runner(Evolution(cfg, MPI.COMM_SELF), out=out, checkpoint_every=4, snapshot_every=3,
+           progress=False).run(t_end=50.0, max_steps=10)        # killed after 10 steps (checkpoint at 8)
+    res = Runner(Evolution(cfg, MPI.COMM_SELF), out=out, checkpoint_every=4, snapshot_every=3,
+                 progress=False).run(t_end=50.0, resume=True)
+    times = [s["t"] for s in res.snapshots]
+    assert list(pv.get_reader(res.vtk).time_values) == times and len(times) >= 3
+    assert len(list((out / "vtk").glob("*.vtu"))) == len(times)   # no piece of the interrupted segment is left
