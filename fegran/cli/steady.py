@@ -43,7 +43,10 @@ def register(subparsers) -> None:
                    help='extra PETSc options, e.g. "-fegran_snes_monitor -fegran_ksp_type gmres"')
     p.add_argument("--max-it", type=int, default=None, help="SNES iteration limit (default 50)")
     p.add_argument("--out", default=None, metavar="DIR",
-                   help="write steady.xdmf (z, n, T, psi on the physical box) and steady.json here")
+                   help="write steady.xdmf (z, n, T, psi on the physical box), steady.vtu and steady.json here")
+    p.add_argument("--vtk", action=argparse.BooleanOptionalAction, default=True,
+                   help="with --out, also write the fields as VTK for pyvista/ParaView: steady.vtu, or steady.pvtu "
+                        "+ one piece per rank under MPI (default on; --no-vtk: XDMF only)")
     p.set_defaults(func=run)
 
 
@@ -81,7 +84,7 @@ def run(args) -> int:
     from petsc4py import PETSc
 
     from ..errors import ConvergenceError
-    from ..io import read_mesh, write_json, write_state
+    from ..io import read_mesh, remove_vtk, state_functions, vtk_path, write_json, write_state, write_vtk
     from ..problem2d import SteadyProblem
     from ..solver import SteadySolver
 
@@ -115,7 +118,15 @@ def run(args) -> int:
     if args.out is not None:
         d = Path(args.out)
         out["files"] = {"fields": str(d / "steady.xdmf"), "summary": str(d / "steady.json")}
-        write_state(d / "steady.xdmf", problem)
+        out["vtk"] = str(vtk_path(d / "steady", MPI.COMM_WORLD)) if args.vtk else None
+        if args.vtk:
+            out["files"]["vtk"] = out["vtk"]
+        fields = state_functions(problem)                # one state for both files
+        write_state(d / "steady.xdmf", problem, functions=fields)
+        if args.vtk:
+            write_vtk(d / "steady", problem, functions=fields)
+        else:
+            remove_vtk(d / "steady", MPI.COMM_WORLD)      # no VTK file of an earlier run beside this one
         write_json(d / "steady.json", out, comm=MPI.COMM_WORLD)
     emit(args, out, human=_human)
     return 0
