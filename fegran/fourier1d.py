@@ -59,6 +59,9 @@ from .errors import ConvergenceError, ParameterError, require_positive
 # ---------------------------------------------------------------------------
 
 
+N_X_DEFAULT = 96          #: Chebyshev intervals of the 1D collocation (sigma_min, WNL route b); C to ~1e-9 at L = 1.25e4
+
+
 def cheb01(n: int) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Gauss-Lobatto points ``x_j = (1 - cos(pi j/n))/2`` (x_0 = 0, x_n = 1).
 

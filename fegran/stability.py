@@ -24,8 +24,21 @@ Finite elements: the symmetric generalised eigenproblem (GHEP)
 on the graded 1D mesh, solved by SLEPc with shift-and-invert at a target
 ``tau`` that is a *proven lower bound* of the spectrum (see
 :func:`_spectrum_lower_bound`), so the eigenvalues nearest the target are the
-smallest ones.  :func:`sigma_min_shooting` is an independent check (Pruefer
-angle of the initial-value problem, root in ``sigma``).
+smallest ones.
+
+One API, three independent methods: :func:`sigma_min` (and
+:func:`instability_interval`, :func:`marginal_curve`, :func:`delta_c_crossings`)
+take ``method="fe"`` (the default, above), ``"chebyshev"`` (collocation,
+:mod:`fegran.fourier1d`; fast, used for the WNL curves) or ``"shooting"``
+(Pruefer angle of the initial-value problem, root in ``sigma``; the WNL
+route (a)).  They agree to 1e-8 or better at L = 1.25e4 (``tests/test_stability.py``).
+
+Error contract (every function here): bad input (``L``, ``f`` outside
+``(0, f_max(L))``, ``method``) raises :class:`~fegran.errors.ParameterError`;
+a solver that fails raises :class:`~fegran.errors.ConvergenceError`.  Numbers
+are never NaN: ``sigma_min`` is a finite float, ``instability_interval`` is
+``(f1, f2)`` or ``None`` (the strip is stable at every f), and
+``delta_c_crossings`` is a (possibly empty) list.
 
 The marginal curve at fixed ``L`` (Fig. 1 of the paper): the instability
 interval ``(f1, f2)`` where ``sigma_min(f) < 0`` (:func:`instability_interval`)
@@ -52,7 +65,8 @@ import dolfinx.fem
 import dolfinx.fem.petsc
 
 from .constitutive import CRSet, get_crs
-from .errors import ConvergenceError, require_positive
+from .errors import ConvergenceError, ParameterError, require_positive
+from .fourier1d import N_X_DEFAULT, FourierGalerkin
 from .strip import StripState, check_f, f_max, shoot
 from .strip_fe import FEStripState, dof_at, strip_discretisation
 
@@ -239,9 +253,9 @@ def solve_stability(L: float, f: float, crs: Optional[CRSet] = None, state: Opti
 # ---------------------------------------------------------------------------
 # Independent check: shooting in sigma on the Pruefer angle
 # ---------------------------------------------------------------------------
-def sigma_min_shooting(L: float, f: float, crs: Optional[CRSet] = None, state: Optional[StripState] = None,
-                       rtol: float = 1e-10) -> float:
-    r"""Smallest eigenvalue of (F130)-(F150) by shooting, independent of the FE code.
+def _sigma_shooting(L: float, f: float, crs: CRSet, state: Optional[StripState] = None,
+                    rtol: float = 1e-10) -> Tuple[float, float]:
+    r"""Smallest eigenvalue of (F130)-(F150) by shooting, independent of the FE code; ``(sigma, noise)``.
 
     The initial-value problem ``phi'' = (L Q_Psi - sigma) phi``, ``phi(0) = 1``,
     ``phi'(0) = 0`` (F140) is integrated as the Pruefer angle ``theta`` with
@@ -255,7 +269,6 @@ def sigma_min_shooting(L: float, f: float, crs: Optional[CRSet] = None, state: O
     bracketed below by the spectral bound and above by the Rayleigh quotient
     of ``phi = 1``, then refined by Brent's method.
     """
-    crs = crs or get_crs()
     state = state or shoot(L, f, crs)
     beta = robin_beta(state)
     L = state.L
@@ -286,15 +299,69 @@ def sigma_min_shooting(L: float, f: float, crs: Optional[CRSet] = None, state: O
         hi += max(1.0, abs(hi))
     if g(lo) <= 0.0:
         raise ConvergenceError(f"spectral lower bound {lo} is not below the lowest eigenvalue")
-    return float(brentq(g, lo, hi, xtol=1e-14, rtol=1e-12))
+    sigma = float(brentq(g, lo, hi, xtol=1e-14, rtol=1e-12))
+    # integration error of theta(1) (rtol) over the slope -d theta/d sigma ~ 1/3 of the lowest mode
+    return sigma, 3.0 * rtol * max(1.0, abs(sigma))
+
+
+def _sigma_chebyshev(L: float, f: float, crs: CRSet, n_x: int = N_X_DEFAULT) -> Tuple[float, float]:
+    """Smallest eigenvalue of (F130)-(F150) by Chebyshev collocation (:mod:`fegran.fourier1d`); ``(sigma, noise)``.
+
+    The round-off floor is estimated as for the FE solver: ``0.01 eps max|D2|``.
+    """
+    fg = FourierGalerkin(L, f, crs, n_modes=0, n_x=int(n_x), n_theta=1)
+    sigma = float(fg.linear_mode()[0])
+    return sigma, 0.01 * np.finfo(float).eps * float(np.max(np.abs(fg.D2)))
 
 
 # ---------------------------------------------------------------------------
 # The marginal curve
 # ---------------------------------------------------------------------------
-def sigma_min(L: float, f: float, crs: Optional[CRSet] = None, **fe) -> float:
-    """``sigma_min(f)`` of (F130)-(F150) (FE + SLEPc on the shooting strip state)."""
-    return solve_stability(L, f, crs, nev=1, **fe).sigma_min
+#: the independent methods for sigma_min of (F130)-(F150), with their options
+METHODS = {"fe": ("cells", "degree", "grading"), "chebyshev": ("n_x",), "shooting": ("rtol",)}
+
+
+def _check_method(method: str, opts: dict) -> None:
+    if method not in METHODS:
+        raise ParameterError("method", method, " | ".join(repr(m) for m in METHODS))
+    bad = sorted(set(opts) - set(METHODS[method]))
+    if bad:
+        raise TypeError(f"options {bad} do not apply to method {method!r} (allowed: {METHODS[method]})")
+
+
+def sigma_with_noise(L: float, f: float, crs: Optional[CRSet] = None, method: str = "fe",
+                     state: Optional[StripState] = None, **opts) -> Tuple[float, float]:
+    """``(sigma_min, noise)``: the smallest eigenvalue and its round-off floor (``|sigma| < noise``: no sign).
+
+    The one entry point of the three independent methods (see the module
+    docstring for the error contract):
+
+    * ``"fe"``: dolfinx FE + SLEPc (:func:`solve_stability`; options ``cells``, ``degree``, ``grading``);
+    * ``"chebyshev"``: Chebyshev collocation with the boundary values eliminated (option ``n_x``);
+    * ``"shooting"``: Pruefer angle of the initial-value problem, root in sigma (option ``rtol``).
+    """
+    crs = crs or get_crs()
+    _check_method(method, opts)
+    L = require_positive("L", L)
+    f = check_f(L, f, crs)
+    if method == "fe":
+        r = solve_stability(L, f, crs, state=state, nev=1, **opts)
+        return r.sigma_min, r.sigma_noise
+    if method == "chebyshev":
+        return _sigma_chebyshev(L, f, crs, **opts)
+    return _sigma_shooting(L, f, crs, state=state, **opts)
+
+
+def sigma_min(L: float, f: float, crs: Optional[CRSet] = None, method: str = "fe",
+              state: Optional[StripState] = None, **opts) -> float:
+    """``sigma_min(f)`` of (F130)-(F150) by ``method`` = ``"fe"`` (default), ``"chebyshev"`` or ``"shooting"``.
+
+    ``state``: the strip state to linearise about (``fe`` and ``shooting``;
+    default :func:`~fegran.strip.shoot`).  Always a finite float; raises
+    :class:`ParameterError` for bad input and :class:`ConvergenceError` when
+    the method fails.
+    """
+    return sigma_with_noise(L, f, crs, method=method, state=state, **opts)[0]
 
 
 @dataclass
@@ -323,7 +390,7 @@ def _scan_grid(fm: float, n: int) -> np.ndarray:
 
 
 def instability_interval(L: float, crs: Optional[CRSet] = None, n_scan: int = 24, xtol: float = 1e-12,
-                         **fe) -> Optional[Tuple[float, float]]:
+                         method: str = "fe", **opts) -> Optional[Tuple[float, float]]:
     """The interval ``(f1, f2)`` of area fractions where ``sigma_min(f) < 0`` at this ``L``.
 
     Where the signs change: ``sigma_min -> 2`` or so as ``f -> f_max`` (the
@@ -337,7 +404,7 @@ def instability_interval(L: float, crs: Optional[CRSet] = None, n_scan: int = 24
     1. sample ``sigma_min`` on a grid of ``(0, f_max(L))``, geometric toward
        ``f -> 0`` and clustered toward ``f_max``;
     2. samples with ``|sigma_min|`` below the solver's round-off floor
-       (:attr:`StabilityResult.sigma_noise`) have no reliable sign and are not
+       (the ``noise`` of :func:`sigma_with_noise`) have no reliable sign and are not
        used to detect unstable intervals; if no sample is clearly negative,
        ``sigma_min(f)`` is minimised around the smallest sample (an interval
        narrower than the grid, e.g. near the critical L); still ``>= 0``:
@@ -350,24 +417,25 @@ def instability_interval(L: float, crs: Optional[CRSet] = None, n_scan: int = 24
     or if a second, separate unstable interval is found.
     """
     crs = crs or get_crs()
+    _check_method(method, opts)
     L = require_positive("L", L)
     fm = f_max(L, crs)
     fs = _scan_grid(fm, n_scan)
-    res = [solve_stability(L, fi, crs, nev=1, **fe) for fi in fs]
-    sm = np.array([r.sigma_min for r in res])
-    noise = np.array([r.sigma_noise for r in res])
+    res = np.array([sigma_with_noise(L, fi, crs, method, **opts) for fi in fs])
+    sm, noise = res[:, 0], res[:, 1]
     if not np.any(sm < -noise):
         i = int(np.argmin(sm))
         a_, b_ = fs[max(i - 1, 0)], fs[min(i + 1, len(fs) - 1)]
-        opt = minimize_scalar(lambda x: sigma_min(L, x, crs, **fe), bounds=(a_, b_), method="bounded",
+        opt = minimize_scalar(lambda x: sigma_min(L, x, crs, method, **opts), bounds=(a_, b_), method="bounded",
                               options={"xatol": 1e-6 * fm})
-        r = solve_stability(L, float(opt.x), crs, nev=1, **fe)
-        if not r.sigma_min < -r.sigma_noise:
+        f_opt = float(opt.x)
+        s_opt, n_opt = sigma_with_noise(L, f_opt, crs, method, **opts)
+        if not s_opt < -n_opt:
             return None
-        order = np.argsort(np.append(fs, r.f))
-        fs = np.append(fs, r.f)[order]
-        sm = np.append(sm, r.sigma_min)[order]
-        noise = np.append(noise, r.sigma_noise)[order]
+        order = np.argsort(np.append(fs, f_opt))
+        fs = np.append(fs, f_opt)[order]
+        sm = np.append(sm, s_opt)[order]
+        noise = np.append(noise, n_opt)[order]
     i = int(np.argmin(sm))
     lo, hi = i, i
     while lo > 0 and sm[lo - 1] < 0:
@@ -386,41 +454,48 @@ def instability_interval(L: float, crs: Optional[CRSet] = None, n_scan: int = 24
         log.warning("f1 at L = %g (%s): sigma_min = %.2e at the lower bracket f = %.3g is at the "
                     "round-off floor %.1e; f1 is resolved only roughly", L, crs.name, sm[lo - 1],
                     fs[lo - 1], noise[lo - 1])
-    g = lambda x: sigma_min(L, x, crs, **fe)  # noqa: E731
+    g = lambda x: sigma_min(L, x, crs, method, **opts)  # noqa: E731
     f1 = brentq(g, fs[lo - 1], fs[lo], xtol=xtol, rtol=1e-12)
     f2 = brentq(g, fs[hi], fs[hi + 1], xtol=xtol, rtol=1e-12)
     return float(f1), float(f2)
 
 
 def marginal_curve(L: float, crs: Optional[CRSet] = None, n: int = 40,
-                   interval: Optional[Tuple[float, float]] = None, n_scan: int = 24, **fe) -> MarginalCurve:
+                   interval: Optional[Tuple[float, float]] = None, n_scan: int = 24, method: str = "fe",
+                   **opts) -> MarginalCurve:
     """``Delta_c(f) = pi/k_c(f)`` at ``n`` points inside the instability interval (Fig. 1).
 
     The points are Chebyshev-clustered toward ``f1`` and ``f2``, where
     ``Delta_c`` diverges like ``|f - f_{1,2}|^{-1/2}``.  ``interval`` skips the
-    search of :func:`instability_interval` (``n_scan``: its grid); ``fe``: mesh
-    options of :func:`solve_stability` (``cells``, ``degree``, ``grading``).  An empty curve (``f1 = f2 = None``)
+    search of :func:`instability_interval` (``n_scan``: its grid); ``method``
+    and ``opts``: as in :func:`sigma_min` (FE mesh options ``cells``, ``degree``, ``grading``).  An empty curve (``f1 = f2 = None``)
     means the strip state is stable for every f at this L.
     """
     crs = crs or get_crs()
     L = require_positive("L", L)
     fm = f_max(L, crs)
-    iv = interval if interval is not None else instability_interval(L, crs, n_scan=n_scan, **fe)
+    iv = interval if interval is not None else instability_interval(L, crs, n_scan=n_scan, method=method, **opts)
     if iv is None:
         e = np.array([])
         return MarginalCurve(L=L, crs=crs, f1=None, f2=None, f=e, delta_c=e, sigma_min=e, f_max=fm)
     f1, f2 = iv
     s = 0.5 * (1.0 - np.cos(np.pi * (np.arange(n) + 0.5) / n))
     fs = f1 + (f2 - f1) * s
-    sm = np.array([sigma_min(L, fi, crs, **fe) for fi in fs])
+    sm = np.array([sigma_min(L, fi, crs, method, **opts) for fi in fs])
     with np.errstate(invalid="ignore", divide="ignore"):
         dc = np.where(sm < 0, np.pi / np.sqrt(np.abs(sm)), np.nan)
     return MarginalCurve(L=L, crs=crs, f1=f1, f2=f2, f=fs, delta_c=dc, sigma_min=sm, f_max=fm)
 
 
 def delta_c_crossings(L: float, target: float, crs: Optional[CRSet] = None,
-                      curve: Optional[MarginalCurve] = None, **fe) -> List[float]:
-    """Area fractions where ``Delta_c(f) = target``, one on each side of the curve's minimum.
+                      curve: Optional[MarginalCurve] = None, method: str = "fe",
+                      interval: Optional[Tuple[float, float]] = None, **opts) -> List[float]:
+    """The matched ``f*``: area fractions where ``Delta_c(f) = target``, one on each side of the curve's minimum.
+
+    fegran's one f* finder (``fegran wnl-curve`` with ``method="chebyshev"``,
+    ``fegran reproduce`` with ``"fe"``).  ``curve``: a :func:`marginal_curve`
+    computed with the same ``method`` and ``opts`` (default: computed here, on
+    ``interval`` if given).
 
     ``Delta_c = target`` is ``sigma_min(f) = -(pi/target)^2``; Brent's method on
     each monotone side of the sampled curve.  Used for the matched point ``f*``
@@ -428,11 +503,13 @@ def delta_c_crossings(L: float, target: float, crs: Optional[CRSet] = None,
     point).  Returns ``[]`` when ``target`` is below the curve's minimum.
     """
     crs = crs or get_crs()
-    curve = curve if curve is not None else marginal_curve(L, crs, **fe)
+    _check_method(method, opts)
+    target = require_positive("target", target)
+    curve = curve if curve is not None else marginal_curve(L, crs, interval=interval, method=method, **opts)
     if not len(curve.f):
         return []
     s_t = -(math.pi / float(target)) ** 2
-    g = lambda x: sigma_min(L, x, crs, **fe) - s_t  # noqa: E731
+    g = lambda x: sigma_min(L, x, crs, method, **opts) - s_t  # noqa: E731
     i = int(np.nanargmin(curve.delta_c))
     if curve.delta_c[i] > target:
         return []

@@ -25,8 +25,9 @@ is the second-order change of the multiplier ``lam`` (W9).  The centre of mass
 
 Two independent numerical routes:
 
-* ``method="ivp"`` (the paper's): the critical ``sigma_min`` by a Pruefer-angle
-  shooting (Sturm count, so it is the *lowest* eigenvalue), then one DOP853
+* ``method="ivp"`` (the paper's): the critical ``sigma_min`` by Pruefer-angle
+  shooting (``fegran.stability.sigma_min(method="shooting")``; the Sturm
+  count makes it the *lowest* eigenvalue), then one DOP853
   integration (rtol 1e-12) of the strip ODE together with the fundamental
   solutions ``Y_0 = Y, Y_1`` (F370, F380), the homogeneous and particular
   solutions for ``phi_0`` and ``phi_2`` and all the integrals as quadrature
@@ -52,16 +53,16 @@ from typing import List, Optional, Tuple
 
 import numpy as np
 from scipy.integrate import solve_ivp
-from scipy.optimize import brentq, minimize_scalar
+from scipy.optimize import brentq
 
 from .constitutive import CRSet, get_crs
 from .errors import ConvergenceError, ParameterError, require_positive
-from .fourier1d import FourierGalerkin, chebyshev_eigen, fit_bifurcation
-from .strip import check_f, f_max, shoot
+from .fourier1d import N_X_DEFAULT, FourierGalerkin, chebyshev_eigen, fit_bifurcation
+from .stability import instability_interval, sigma_min
+from .strip import check_f, shoot
 
 RTOL = 1e-12
 ATOL = 1e-15
-N_X_DEFAULT = 96          #: Chebyshev intervals of route (b); C to ~1e-9 at L = 1.25e4 (tests check n_x convergence)
 
 
 @dataclass
@@ -115,78 +116,17 @@ def _stable_error(L, f, crs, sigma):
 # ---------------------------------------------------------------------------
 
 
-def _prufer_theta1(crs: CRSet, L: float, z0: float, sigma: float) -> float:
-    r"""Pruefer angle at x = 1 of ``y'' = (L Q_Psi - sigma) y``, ``y(0) = 1, y'(0) = 0``.
-
-    ``y = r sin(theta), y' = r cos(theta)``, ``theta' = cos^2 - (L Q_Psi - sigma) sin^2``,
-    ``theta(0) = pi/2``; ``theta(1; sigma)`` increases with sigma (Sturm).
-    """
-
-    def rhs(x, s):
-        z, w, th = s
-        _, F, Q, _ = crs.formulas(z, np.sqrt)
-        V = L * crs.Q_psi(z)
-        sn, cs = math.sin(th), math.cos(th)
-        return [w / F, L * Q, cs * cs - (V - sigma) * sn * sn]
-
-    sol = solve_ivp(rhs, (0.0, 1.0), [z0, 0.0, 0.5 * math.pi], method="DOP853", rtol=RTOL, atol=ATOL)
-    if sol.status != 0:
-        raise ConvergenceError(f"Pruefer integration failed: {sol.message}")
-    return float(sol.y[2, -1])
-
-
-def sigma_min_shooting(L: float, f: float, crs: Optional[CRSet] = None, guess: Optional[float] = None,
-                       state=None) -> float:
-    r"""Lowest eigenvalue of (F130)-(F150) by Pruefer-angle shooting.
-
-    The Robin condition ``y'(1) = beta y(1)``, ``beta = L lam H_Psi(Z(1))`` (F150),
-    is ``cot(theta(1)) = beta``; the lowest eigenvalue is the unique root of
-    ``theta(1; sigma) = theta_b = pi/2 - arctan(beta)`` in (0, pi).  ``guess``
-    (e.g. from collocation) only narrows the first bracket.
-    """
-    crs = crs or get_crs()
-    st = state or shoot(L, f, crs)
-    beta = L * st.lam * float(crs.H_psi(st.z1))
-    th_b = 0.5 * math.pi - math.atan(beta)
-    g = lambda s: _prufer_theta1(crs, L, st.z0, s) - th_b
-    if guess is not None:
-        d = 1e-6 * max(1.0, abs(guess))
-        lo, hi = guess - d, guess + d
-    else:
-        xs = np.linspace(0.0, 1.0, 201)
-        vmin = float(np.min(L * crs.Q_psi(st.Z_at(xs))))
-        lo, hi = vmin - 1.0, vmin + 1.0
-    step = max(1.0, abs(hi - lo))
-    for _ in range(80):
-        if g(lo) < 0:
-            break
-        lo -= step
-        step *= 2.0
-    else:
-        raise ConvergenceError("sigma_min_shooting: no lower bracket")
-    step = max(1.0, abs(hi - lo))
-    for _ in range(80):
-        if g(hi) > 0:
-            break
-        hi += step
-        step *= 2.0
-    else:
-        raise ConvergenceError("sigma_min_shooting: no upper bracket")
-    return float(brentq(g, lo, hi, xtol=1e-13, rtol=1e-14, maxiter=200))
-
-
-def _wnl_ivp(L: float, f: float, crs: CRSet, sigma_guess: Optional[float] = None) -> WNLResult:
+def _wnl_ivp(L: float, f: float, crs: CRSet) -> WNLResult:
     """Route (a): (W7) by Pruefer shooting, then (W8)-(W16) from one initial-value integration.
 
     ``phi_0 = p_0 + c_0 w_0`` (W8) with ``c_0`` from the mass condition (W10)
     [F260]; ``phi_2 = p_2 + c_2 v`` (W11) with ``c_2`` from its Robin condition
     [F250]; ``mu2`` from (W12); ``C`` from (F350)/(F360) with the computed
-    second fundamental solution ``Y_1`` (F380).  ``sigma_guess`` only seeds
-    the bracket of the eigenvalue search.
+    second fundamental solution ``Y_1`` (F380).
     """
     t0 = time.perf_counter()
     st = shoot(L, f, crs)
-    sigma = sigma_min_shooting(L, f, crs, guess=sigma_guess, state=st)
+    sigma = sigma_min(L, f, crs, method="shooting", state=st, rtol=RTOL)
     if sigma >= 0:
         raise _stable_error(L, f, crs, sigma)
     kc2 = -sigma
@@ -333,59 +273,10 @@ def wnl_coefficients(L: float, f: float, crs: Optional[CRSet] = None, method: st
     L = require_positive("L", L)
     f = check_f(L, f, crs)
     if method == "ivp":
-        try:
-            guess = _wnl_chebyshev_sigma(L, f, crs, n_x)
-        except ConvergenceError:
-            guess = None
-        if guess is not None and guess >= 0:
-            raise _stable_error(L, f, crs, guess)
-        return _wnl_ivp(L, f, crs, guess)
+        return _wnl_ivp(L, f, crs)
     if method == "chebyshev":
         return _wnl_chebyshev(L, f, crs, n_x)
     raise ParameterError("method", method, "'ivp' or 'chebyshev'")
-
-
-def _wnl_chebyshev_sigma(L: float, f: float, crs: CRSet, n_x: int = N_X_DEFAULT) -> float:
-    fg = FourierGalerkin(L, f, crs, n_modes=0, n_x=n_x, n_theta=1)
-    return fg.linear_mode()[0]
-
-
-def sigma_min(L: float, f: float, crs: Optional[CRSet] = None, n_x: int = N_X_DEFAULT) -> float:
-    """Lowest eigenvalue of (F130)-(F150) by collocation (fast; ``sigma_min_shooting`` is route a)."""
-    crs = crs or get_crs()
-    return _wnl_chebyshev_sigma(require_positive("L", L), check_f(L, f, crs), crs, n_x)
-
-
-def instability_interval(L: float, crs: Optional[CRSet] = None, n_scan: int = 24,
-                         n_x: int = N_X_DEFAULT) -> Tuple[float, float]:
-    """``(f_1, f_2)`` with ``sigma_min(f) < 0`` between them.
-
-    Geometric scan of ``(1e-4, 0.995) f_max`` (the low-density end can lie at
-    ``f ~ 1e-3``, where the strip is nearly uniform and ``sigma_min`` is tiny),
-    then Brent on ``sigma_min(f) = 0``.  A NaN end means the scan found no
-    sign change on that side.
-    """
-    crs = crs or get_crs()
-    L = require_positive("L", L)
-    fm = f_max(L, crs)
-    fs = fm * np.geomspace(1e-4, 0.995, n_scan)
-    sg = []
-    for fi in fs:
-        try:
-            sg.append(sigma_min(L, fi, crs, n_x))
-        except (ConvergenceError, ParameterError, RuntimeError):
-            sg.append(np.nan)
-    sg = np.array(sg)
-    neg = np.where(sg < 0)[0]
-    if neg.size == 0:
-        raise ParameterError("L", L, f"large enough for an instability interval ({crs.name} CRs; none found)")
-    i0, i1 = neg[0], neg[-1]
-    if np.any(sg[i0:i1 + 1] >= 0):
-        raise ConvergenceError("instability set is not one interval on the scan grid", list(sg))
-    g = lambda ff: sigma_min(L, ff, crs, n_x)
-    f_lo = brentq(g, fs[i0 - 1], fs[i0], xtol=1e-12) if i0 > 0 else float("nan")
-    f_hi = brentq(g, fs[i1], fs[i1 + 1], xtol=1e-12) if i1 + 1 < fs.size else float("nan")
-    return float(f_lo), float(f_hi)
 
 
 @dataclass
@@ -427,7 +318,7 @@ def B_curve(L: float, crs: Optional[CRSet] = None, n: int = 41, method: str = "c
     """
     t0 = time.perf_counter()
     crs = crs or get_crs()
-    f_lo, f_hi = interval or instability_interval(L, crs, n_x=n_x)
+    f_lo, f_hi = interval or require_interval(L, crs, n_x=n_x)
     span = f_hi - f_lo
     # Chebyshev-like spacing: B and Delta_c vary fastest near the ends (k_c -> 0)
     s = np.linspace(0.0, 1.0, int(n))
@@ -456,23 +347,13 @@ def sign_change_points(L: float, crs: Optional[CRSet] = None, n: int = 21, metho
     return B_curve(L, crs, n=n, method=method, n_x=n_x).zeros
 
 
-def matched_f(L: float, crs: Optional[CRSet] = None, delta: float = 1.28,
-              interval: Optional[Tuple[float, float]] = None, n_x: int = N_X_DEFAULT) -> Tuple[float, float]:
-    """The two ``f*`` with ``Delta_c(f*) = delta`` on either side of the minimum of Delta_c (model.md)."""
-    crs = crs or get_crs()
-    f_lo, f_hi = interval or instability_interval(L, crs, n_x=n_x)
-    span = f_hi - f_lo
-    kc = lambda ff: math.sqrt(max(-sigma_min(L, ff, crs, n_x), 0.0))
-    opt = minimize_scalar(lambda ff: -kc(ff), bounds=(f_lo + 1e-4 * span, f_hi - 1e-4 * span),
-                          method="bounded", options={"xatol": 1e-10})
-    f_m, kmax = float(opt.x), -float(opt.fun)
-    target = math.pi / delta
-    if kmax <= target:
-        raise ParameterError("delta", delta, f"> min Delta_c = {math.pi / kmax:.6g} at f = {f_m:.6g}")
-    g = lambda ff: kc(ff) - target
-    a = brentq(g, f_lo + 1e-9 * span, f_m, xtol=1e-12)
-    b = brentq(g, f_m, f_hi - 1e-9 * span, xtol=1e-12)
-    return float(a), float(b)
+def require_interval(L: float, crs: CRSet, n_x: int = N_X_DEFAULT) -> Tuple[float, float]:
+    """The instability interval by collocation (:func:`fegran.stability.instability_interval`);
+    :class:`ParameterError` on ``L`` when there is none (no WNL curve exists)."""
+    iv = instability_interval(L, crs, method="chebyshev", n_x=n_x)
+    if iv is None:
+        raise ParameterError("L", L, f"large enough for an instability interval ({crs.name} CRs; none found)")
+    return iv
 
 
 # ---------------------------------------------------------------------------

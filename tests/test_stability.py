@@ -8,7 +8,8 @@ from scipy.optimize import brentq
 
 from fegran.constitutive import get_crs
 from fegran.figures import marginal_curve_png
-from fegran.stability import (instability_interval, marginal_curve, robin_beta, sigma_min_shooting,
+from fegran.errors import ConvergenceError, ParameterError
+from fegran.stability import (delta_c_crossings, instability_interval, marginal_curve, robin_beta, sigma_min,
                               solve_stability)
 from fegran.strip import shoot
 from fegran.strip_fe import solve_strip_fe
@@ -41,7 +42,7 @@ def test_slepc_against_shooting(name, f):
     crs = get_crs(name)
     L = crs.convert_L(L_PAPER)
     s = shoot(L, f, crs)
-    ref = sigma_min_shooting(L, f, crs, state=s, rtol=1e-12)
+    ref = sigma_min(L, f, crs, state=s, method="shooting", rtol=1e-12)
     s100 = solve_stability(L, f, crs, state=s, cells=100).sigma_min
     s200 = solve_stability(L, f, crs, state=s, cells=200).sigma_min
     assert abs(s200 - ref) <= 2 * abs(s100 - s200) + 1e-10
@@ -54,7 +55,7 @@ def test_eigenfunction_is_the_lowest_mode_and_matches_the_ivp():
     crs = get_crs("grossman")
     s = shoot(L_PAPER, 0.034, crs)
     r = solve_stability(L_PAPER, 0.034, crs, state=s)
-    sig = sigma_min_shooting(L_PAPER, 0.034, crs, state=s, rtol=1e-12)
+    sig = sigma_min(L_PAPER, 0.034, crs, state=s, method="shooting", rtol=1e-12)
 
     def rhs(x, y):
         return [y[1], (L_PAPER * float(crs.Q_psi(s.Z_at(x))) - sig) * y[0]]
@@ -85,10 +86,49 @@ def test_instability_interval_brackets_sign_changes_of_the_shooting_sigma():
     f1, f2 = instability_interval(L_PAPER, crs)
     assert 0 < f1 < 0.030 < 0.034 < f2 < 0.0378          # model.md: f2 ~ 0.037, 0.0378 stable
     for fb, d in ((f1, 1e-2), (f2, 1e-3)):
-        below = sigma_min_shooting(L_PAPER, fb * (1 - d), crs, rtol=1e-12)
-        above = sigma_min_shooting(L_PAPER, fb * (1 + d), crs, rtol=1e-12)
+        below = sigma_min(L_PAPER, fb * (1 - d), crs, method="shooting", rtol=1e-12)
+        above = sigma_min(L_PAPER, fb * (1 + d), crs, method="shooting", rtol=1e-12)
         assert below * above < 0
-    assert sigma_min_shooting(L_PAPER, f2 * (1 + 1e-3), crs, rtol=1e-12) > 0
+    assert sigma_min(L_PAPER, f2 * (1 + 1e-3), crs, method="shooting", rtol=1e-12) > 0
+
+
+@pytest.mark.parametrize("name,f", [("grossman", 0.030), ("grossman", 0.0378), ("jr", 0.05)])
+def test_the_three_methods_agree(name, f):
+    """FE (P2, 400 cells), Chebyshev collocation and Pruefer shooting: three discretisations, one number."""
+    crs = get_crs(name)
+    L = crs.convert_L(L_PAPER)
+    ref = sigma_min(L, f, crs, method="shooting", rtol=1e-12)
+    assert sigma_min(L, f, crs, method="chebyshev") == pytest.approx(ref, rel=1e-8, abs=1e-9)
+    assert sigma_min(L, f, crs, method="fe", cells=400) == pytest.approx(ref, rel=1e-7, abs=1e-7)
+
+
+@pytest.mark.parametrize("method", ["fe", "chebyshev", "shooting"])
+def test_one_error_contract(method):
+    """Every method: f outside (0, f_max) and an unknown method are ParameterErrors (CLI exit 2), never NaN."""
+    crs = get_crs("grossman")
+    for f in (0.0, -0.01, 0.9, float("nan")):
+        with pytest.raises(ParameterError):
+            sigma_min(L_PAPER, f, crs, method=method)
+    with pytest.raises(ParameterError):
+        sigma_min(-1.0, 0.03, crs, method=method)
+    with pytest.raises(ParameterError):
+        instability_interval(L_PAPER, crs, method="finite-volume")
+    assert issubclass(ConvergenceError, Exception)
+
+
+def test_f_star_is_method_independent():
+    """The one f* finder (Delta_c(f*) = 1.28) on FE and on collocation sigma: the same two area fractions
+    (the README's f* = 0.023152 and 0.034636), and Delta_c there is 1.28 by the independent shooting."""
+    crs = get_crs("grossman")
+    iv = instability_interval(L_PAPER, crs, method="chebyshev")
+    f_ch = delta_c_crossings(L_PAPER, 1.28, crs, method="chebyshev", interval=iv)
+    f_fe = delta_c_crossings(L_PAPER, 1.28, crs, method="fe", interval=iv, cells=400)
+    assert len(f_ch) == len(f_fe) == 2
+    np.testing.assert_allclose(f_fe, f_ch, rtol=1e-6)
+    np.testing.assert_allclose(f_ch, [0.023152, 0.034636], atol=1e-6)
+    for fs in f_ch:
+        sig = sigma_min(L_PAPER, fs, crs, method="shooting", rtol=1e-12)
+        assert math.pi / math.sqrt(-sig) == pytest.approx(1.28, rel=1e-8)
 
 
 def test_no_instability_at_small_L():

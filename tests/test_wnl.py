@@ -18,7 +18,8 @@ import pytest
 from fegran.constitutive import get_crs
 from fegran.fourier1d import FourierGalerkin, cheb01
 from fegran.strip import shoot
-from fegran.wnl import (B_curve, galerkin_check, instability_interval, sigma_min, sigma_min_shooting,
+from fegran.stability import instability_interval, sigma_min
+from fegran.wnl import (B_curve, galerkin_check,
                         wnl_coefficients)
 
 L = 12500.0
@@ -80,7 +81,7 @@ def test_galerkin_strip_and_eigenvalue_match_shooting():
     assert abs(s.z[-1, 0] - st.z1) < 1e-10 * st.z1
     assert abs(s.lam - st.lam) < 1e-10 * st.lam
     sig_b, _ = fg.linear_mode()
-    sig_a = sigma_min_shooting(L, 0.030, GROSS, state=st)          # full Sturm bracket search, no guess
+    sig_a = sigma_min(L, 0.030, GROSS, method="shooting", state=st, rtol=1e-12)   # independent of collocation
     assert abs(sig_a - sig_b) < 1e-9 * abs(sig_a)
 
 
@@ -142,9 +143,9 @@ def test_sign_of_B_matches_branch_direction(f):
 
 
 def test_zeros_of_B_inside_instability_interval():
-    f1, f2 = instability_interval(L, GROSS)
-    for fe in (f1, f2):     # ends: sigma_min changes sign (route a, shooting; collocation only seeds the bracket)
-        s_lo, s_hi = (sigma_min_shooting(L, ff, GROSS, guess=sigma_min(L, ff, GROSS)) for ff in (fe * (1 - 1e-3), fe * (1 + 1e-3)))
+    f1, f2 = instability_interval(L, GROSS, method="chebyshev")
+    for fe in (f1, f2):     # ends (by collocation): the independent shooting sigma_min changes sign there
+        s_lo, s_hi = (sigma_min(L, ff, GROSS, method="shooting", rtol=1e-12) for ff in (fe * (1 - 1e-3), fe * (1 + 1e-3)))
         assert s_lo * s_hi < 0
     cur = B_curve(L, GROSS, n=17, interval=(f1, f2))
     assert len(cur.zeros) >= 1

@@ -6,7 +6,7 @@ For L = 12500 (the paper's), P2 finite elements on a small graded mesh:
    discrete pitchfork ``Delta_bif`` (amplitude steps at fixed ``Y_c``, then
    pseudo-arclength) at the supercritical points f = 0.030 (Grossman CRs),
    the matched ``f*`` of model.md (``Delta_c(f*) = 1.28``, the supercritical
-   side, computed by :func:`fegran.wnl.matched_f`) and f = 0.0378 with the
+   side, computed by :func:`fegran.stability.delta_c_crossings`) and f = 0.0378 with the
    Jenkins-Richman CRs of the same box; table of ``eps = Delta/Delta_bif - 1``,
    ``|Y_c|_2D``, ``|Y_c|_MT420 = 2/(pi^2 B^{1/2}) eps^{1/2}`` (``B`` from
    :func:`fegran.wnl.wnl_coefficients`, initial-value route) and their ratio;
@@ -246,10 +246,11 @@ def main() -> None:
     ap.add_argument("--eps-max", type=float, default=0.1, help="trace the supercritical branches to this eps")
     ap.add_argument("--out", default="results/bench_wnl_vs_2d")
     args = ap.parse_args()
-    from fegran.wnl import matched_f, wnl_coefficients
+    from fegran.stability import delta_c_crossings
+    from fegran.wnl import wnl_coefficients
 
     t0 = time.perf_counter()
-    f_star = matched_f(L_PAPER)[0]
+    f_star = delta_c_crossings(L_PAPER, 1.28, method="chebyshev")[0]
     w_star = wnl_coefficients(L_PAPER, f_star)
     print(f"matched f* (Delta_c = 1.28, lower side) = {f_star:.7f}: B = {w_star.B:.5g} ({w_star.bifurcation}), "
           f"Delta_c = {w_star.delta_c:.6f}  [{time.perf_counter() - t0:.1f} s]")

@@ -13,7 +13,6 @@ path of the PNG (the paper's Fig. 1).
 from __future__ import annotations
 
 import logging
-import math
 import os
 
 from . import add_common, crs_and_L, emit
@@ -80,25 +79,28 @@ def run_wnl(args) -> int:
 
 
 def run_curve(args) -> int:
-    from ..errors import ParameterError
-    from ..wnl import B_curve, instability_interval, matched_f, wnl_coefficients
+    from ..errors import ParameterError, require_positive
+    from ..stability import delta_c_crossings, instability_interval
+    from ..wnl import B_curve, wnl_coefficients
 
     crs, L = crs_and_L(args)
     n_x = _nx(args)
     if args.n < 3:
         raise ParameterError("n", args.n, ">= 3")
-    iv = instability_interval(L, crs, n_x=n_x)
-    if not all(math.isfinite(v) for v in iv):
-        raise ParameterError("L", args.L, f"such that both ends of the instability interval exist (found {iv})")
+    require_positive("delta-match", args.delta_match)
+    iv = instability_interval(L, crs, method="chebyshev", n_x=n_x)
+    if iv is None:
+        raise ParameterError("L", args.L, "large enough for an instability interval (the strip is stable at every f)")
     cur = B_curve(L, crs, n=args.n, method=args.method, n_x=n_x, interval=iv)
     stars = []
-    try:
-        for fs in matched_f(L, crs, delta=args.delta_match, interval=iv, n_x=n_x):
-            r = wnl_coefficients(L, fs, crs, method=args.method, n_x=n_x)
-            stars.append({"f": fs, "delta_c": r.delta_c, "C": r.C, "B": r.B, "bifurcation": r.bifurcation,
-                          "yc_coefficient": r.yc_coefficient})
-    except ParameterError as e:       # min Delta_c above the requested value: no matched point
-        log.info("no matched f*: %s", e)
+    # the one f* finder (as in ``fegran reproduce``), here on the collocation sigma_min
+    f_star = delta_c_crossings(L, args.delta_match, crs, method="chebyshev", interval=iv, n_x=n_x)
+    if not f_star:
+        log.info("no matched f*: min Delta_c > %g", args.delta_match)
+    for fs in f_star:
+        r = wnl_coefficients(L, fs, crs, method=args.method, n_x=n_x)
+        stars.append({"f": fs, "delta_c": r.delta_c, "C": r.C, "B": r.B, "bifurcation": r.bifurcation,
+                      "yc_coefficient": r.yc_coefficient})
     png = None
     if not args.no_png:
         from ..figures import plot_wnl_curve
