@@ -77,6 +77,7 @@ import dolfinx.fem
 import dolfinx.fem.petsc
 import ufl
 
+from .clusters import PROMINENCE, column_density, count_clusters
 from .errors import ConvergenceError, ParameterError
 from .solver import BorderScalar, BorderedSystem, SteadySolver, amplitude_scalar
 from .stability2d import LinearStability, Spectrum
@@ -127,8 +128,8 @@ class BranchPoint:
     dDelta_ds: float                #: tangent component; its sign change marks a fold
     snes_iterations: int
     mode: str                       #: "natural", "amplitude" or "arclength"
-    clusters: int = 0               #: density peaks along the wall x = 0 (0: laterally uniform, the strip)
-    y_peak: float = float("nan")    #: y (from the bottom wall) of the densest point on x = 0
+    clusters: int = 0               #: number of clusters (:mod:`fegran.clusters`; 1 for the strip)
+    y_peak: float = float("nan")    #: y (from the bottom wall) of the highest cluster (NaN: the strip)
     fold: bool = False
     stable: Optional[bool] = None   #: quasi-static growth rates all decaying (stability2d)
     n_unstable: Optional[int] = None
@@ -193,37 +194,23 @@ class ContinuationResult:
         return pts
 
 
-def wall_clusters(problem, prominence: float = 0.1) -> Tuple[int, float]:
-    """Number of density peaks of ``n = 1/z`` along the cluster wall x = 0 and y of the highest one.
-
-    Peaks count when their prominence exceeds ``prominence`` times the
-    density contrast along the wall; the zero-flux walls y = 0, Delta act as
-    mirrors (a peak *at* a corner counts).  A laterally uniform profile
-    (contrast below 1e-9 relative: the strip) has no peak.  Collective.
+def wall_clusters(problem, prominence: float = PROMINENCE) -> Tuple[int, float]:
+    """Clusters of the state (:mod:`fegran.clusters`: maxima of the column density ``rho = ∫ n dx``) and
+    the y (from the bottom wall) where ``rho`` is largest: the highest cluster, or, on a weakly broken
+    strip, the wall it leans to (NaN for the laterally uniform strip).  Collective.
     """
-    from scipy.signal import find_peaks
-
     V = problem.V
     n_own = V.dofmap.index_map.size_local
     xy = V.tabulate_dof_coordinates()[:n_own, :2]
-    on = np.abs(xy[:, 0]) < 1e-12
-    eta = np.concatenate(problem.comm.allgather(xy[on, 1]))
-    dens = np.concatenate(problem.comm.allgather(1.0 / problem.z.x.array[:n_own][on]))
-    order = np.argsort(eta)
-    eta, dens = eta[order], dens[order]
-    contrast = float(dens.max() - dens.min())
-    if contrast <= 1e-9 * float(dens.max()):
-        return 0, float("nan")
-    # mirror images across y = 0 and y = Delta, so that a peak at a corner has its full prominence;
-    # only the peaks of the middle copy are counted
-    k = dens.size
-    padded = np.concatenate([dens[:0:-1], dens, dens[-2::-1]])
-    peaks, _ = find_peaks(padded, prominence=prominence * contrast)
-    peaks = peaks[(peaks >= k - 1) & (peaks < 2 * k - 1)] - (k - 1)
-    if peaks.size == 0:
-        return 0, float("nan")
-    top = peaks[np.argmax(dens[peaks])]
-    return int(peaks.size), float(eta[top] * problem.delta)
+    gather = lambda a: np.concatenate(problem.comm.allgather(a))  # noqa: E731
+    x, eta, dens = gather(xy[:, 0]), gather(xy[:, 1]), gather(1.0 / problem.z.x.array[:n_own])
+    y, rho = column_density(x, eta * problem.delta, dens)
+    count, peaks = count_clusters(rho, prominence)
+    if peaks.size:
+        return count, float(y[peaks[np.argmax(rho[peaks])]])
+    if float(rho.max() - rho.min()) <= 1e-9 * float(rho.max()):     # laterally uniform: the strip
+        return count, float("nan")
+    return count, float(y[np.argmax(rho)])
 
 
 # --------------------------------------------------------------------------- the extra equations

@@ -120,8 +120,8 @@ driving pressure ``p + q`` (both relative), elementary controller ``dt *= 0.9 er
 limited by the Newton iteration count.
 
 Diagnostics: ``Yc`` (paper's eq. cmass, ``y`` from the box middle), the
-number of clusters (peaks of the x-integrated density ``rho(y)``,
-:func:`count_clusters`), ``z_min``.
+number of clusters (peaks of the column density ``rho(y) = ∫ n dx``,
+:func:`fegran.clusters.count_clusters`), ``z_min``.
 """
 from __future__ import annotations
 
@@ -146,6 +146,7 @@ import dolfinx.io
 import dolfinx.mesh
 
 from . import _dolfinx_compat as compat
+from .clusters import PROMINENCE, count_clusters
 from .constitutive import CRSet, get_crs
 from .errors import ConvergenceError, ParameterError, require_positive
 from .jsonutil import dumps, write_text_atomic
@@ -235,28 +236,6 @@ class EvolveConfig:
 # ---------------------------------------------------------------------------
 # Pure-numpy diagnostics (tested on their own)
 # ---------------------------------------------------------------------------
-def count_clusters(rho: np.ndarray, prominence: float = 0.1) -> Tuple[int, np.ndarray]:
-    """Clusters along the wall: peaks of the x-integrated density ``rho(y_j)``.
-
-    ``rho`` on equally spaced ``y_j`` (j = 0..ny).  The walls y = 0, Delta are
-    mirror planes of the problem, so ``rho`` is extended evenly across them and
-    a maximum at a wall (a corner cluster) counts as a peak.  A peak counts if
-    its prominence exceeds ``prominence * mean(rho)``.  A laterally flat
-    profile (no such peak) is the strip, one cluster.
-    Returns ``(count, indices of the peaks)``.
-    """
-    from scipy.signal import find_peaks
-
-    rho = np.asarray(rho, dtype=float)
-    n = rho.size
-    if n < 3:
-        return 1, np.array([], dtype=int)
-    ext = np.concatenate([rho[:0:-1], rho, rho[-2::-1]])
-    peaks, _ = find_peaks(ext, prominence=prominence * float(np.mean(rho)))
-    inside = peaks[(peaks >= n - 1) & (peaks <= 2 * n - 2)] - (n - 1)
-    return max(1, int(inside.size)), inside
-
-
 def _divided_difference(ts: List[float], us: List[np.ndarray]) -> np.ndarray:
     """Highest divided difference ``u[t_0, ..., t_m]`` (Newton's table)."""
     table = [np.asarray(u, dtype=float) for u in us]
@@ -586,7 +565,7 @@ class Evolution:
         """Discrete mass ``∫ nt dx`` (= f Delta initially)."""
         return self.comm.allreduce(dolfinx.fem.assemble_scalar(self._mass_form), op=MPI.SUM)
 
-    def diagnostics(self, prominence: float = 0.1) -> dict:
+    def diagnostics(self, prominence: float = PROMINENCE) -> dict:
         """``mass, Yc, z_min, n_clusters`` (and the peak positions) of the current state."""
         M = self.mass()
         ym = self.comm.allreduce(dolfinx.fem.assemble_scalar(self._ymom_form), op=MPI.SUM)

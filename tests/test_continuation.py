@@ -171,9 +171,11 @@ def test_broken_branches_mirror_symmetric_supercritical(run030):
         assert abs(a.delta - b.delta) < 1e-10 and abs(a.lam - b.lam) < 1e-10 * a.lam
         assert a.delta > run030.delta_bif                      # supercritical
         assert a.stable and b.stable                           # exchange of stability with the strip
-        assert a.clusters == b.clusters == 1
+        assert a.clusters == b.clusters == 1                   # one cluster, leaning to a corner
         assert a.y_peak == pytest.approx(a.delta) and b.y_peak == pytest.approx(0.0, abs=1e-12)
         assert a.mass_error < 1e-10
+    # the strip is one cluster too (fegran.clusters: the same count as the time-dependent runs)
+    assert all(p.clusters == 1 and math.isnan(p.y_peak) for p in run030.strip.points)
     # normal form of the pitchfork: (Delta - Delta_bif)/Yc^2 tends to a constant (amplitude steps Yc, 2Yc)
     q = [(p.delta - run030.delta_bif) / p.Yc**2 for p in plus.points[:2]]
     assert q[0] > 0 and abs(q[1] / q[0] - 1.0) < 0.05

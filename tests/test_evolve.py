@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from fegran.constitutive import get_crs
-from fegran.evolve import EvolveConfig, Evolution, Runner, count_clusters, noise_field
+from fegran.clusters import column_density, count_clusters
+from fegran.evolve import EvolveConfig, Evolution, Runner, noise_field
 from fegran.errors import ParameterError
 
 L_PAPER = 12500.0
@@ -39,6 +40,23 @@ def test_count_clusters_on_known_profiles():
     assert n == 1 and peaks.tolist() == [0]
     small = 0.2 + 0.001 * np.cos(np.pi * y)                                  # below the prominence
     assert count_clusters(small)[0] == 1
+
+
+def test_column_density_integrates_rows_of_a_graded_grid():
+    """rho(y) = ∫ n dx on rows of a graded tensor grid (P2-like extra rows, shuffled points):
+    exact for n linear in x, and the mean over y is the mass fraction."""
+    rng = np.random.default_rng(1)
+    xg = np.linspace(0.0, 1.0, 17) ** 2
+    yg = np.linspace(0.0, 2.0, 9)
+    X, Y = np.meshgrid(xg, yg)
+    n = (1.0 + Y) * (2.0 - X)                                 # ∫_0^1 (2 - x) dx = 3/2
+    p = rng.permutation(X.size)
+    ys, rho = column_density(X.ravel()[p], Y.ravel()[p], n.ravel()[p])
+    np.testing.assert_allclose(ys, yg, atol=1e-14)
+    np.testing.assert_allclose(rho, 1.5 * (1.0 + yg), rtol=1e-13)
+    # a row that does not reach x = 1 is not a column
+    ys2, _ = column_density(np.r_[X.ravel(), 0.0, 0.5], np.r_[Y.ravel(), 0.1, 0.1], np.r_[n.ravel(), 1.0, 1.0])
+    assert ys2.size == yg.size
 
 
 def test_noise_is_mesh_independent_and_unit_rms():
