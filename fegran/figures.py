@@ -1,4 +1,4 @@
-r"""Curve figures of fegran, one function per figure (matplotlib, Agg backend, PNG).
+r"""Curve figures of fegran, one function per figure (matplotlib figures on their own Agg canvas, PNG).
 
 Each function takes computed data (never recomputes), writes one PNG
 atomically and returns its path.  Conventions, so that a figure stands on its
@@ -27,17 +27,14 @@ from __future__ import annotations
 import math
 import os
 import re
-import tempfile
 import textwrap
 from pathlib import Path
 from typing import Iterable, Optional, Sequence, Union
 
-import matplotlib
+import numpy as np
+from matplotlib.patches import Patch
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.patches import Patch  # noqa: E402
+from .atomic import save_figure
 
 #: the paper's showcase area fraction (vertical line in its Fig. 1)
 F_PAPER = 0.0378
@@ -65,22 +62,24 @@ def _title(ax_or_fig, text: str, width: int = 78, fontsize: float = 9) -> None:
         ax_or_fig.suptitle(wrapped, fontsize=fontsize)
 
 
+def new_figure(nrows: int = 1, ncols: int = 1, **kw):
+    """``(figure, axes)`` like ``pyplot.subplots``, but a plain :class:`matplotlib.figure.Figure` on its own
+    Agg canvas: no pyplot, so no backend is chosen for the process and no global figure list keeps it alive.
+
+    ``figsize`` and ``dpi`` go to the figure, everything else to ``Figure.subplots``.  Every fegran figure
+    is made here.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(**{k: kw.pop(k) for k in ("figsize", "dpi") if k in kw})
+    FigureCanvasAgg(fig)
+    return fig, fig.subplots(nrows, ncols, **kw)
+
+
 def _savefig_atomic(fig, path: PathLike, dpi: int = 150) -> str:
-    """Write the PNG next to ``path`` under a temporary name, then rename (nothing half-written)."""
-    path = os.path.abspath(os.fspath(path))
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".png", dir=os.path.dirname(path))
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=dpi)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)          # mkstemp makes 0600; give the PNG the usual mode
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-    return path
+    """Write the PNG atomically (:func:`fegran.atomic.save_figure`)."""
+    return str(save_figure(fig, os.path.abspath(os.fspath(path)), dpi=dpi))
 
 
 # --------------------------------------------------------------------------- Fig. 1, left
@@ -101,7 +100,7 @@ def marginal_curve_png(curve, path: PathLike, f_mark: Optional[float] = F_PAPER,
     ``None`` to omit.
     """
     path = Path(path)
-    fig, ax = plt.subplots(figsize=(6.4, 4.6))
+    fig, ax = new_figure(figsize=(6.4, 4.6))
     name = getattr(curve.crs, "name", str(curve.crs))
     if len(curve.f):
         f = np.asarray(curve.f, dtype=float)
@@ -137,7 +136,6 @@ def marginal_curve_png(curve, path: PathLike, f_mark: Optional[float] = F_PAPER,
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     _savefig_atomic(fig, path, dpi=dpi)
-    plt.close(fig)
     return path
 
 
@@ -160,7 +158,7 @@ def plot_wnl_curve(curve, path: PathLike, f_mark: float = F_PAPER,
     f = np.asarray(d["f"], dtype=float)
     B = np.asarray(d["B"], dtype=float)
     dc = np.asarray(d["delta_c"], dtype=float)
-    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(6.4, 6.6))
+    fig, (a1, a2) = new_figure(2, 1, sharex=True, figsize=(6.4, 6.6))
     a1.semilogy(f, dc, "k-", lw=1.5, label=r"$\Delta_c(f)$")
     a1.set_ylabel(r"critical aspect ratio $\Delta_c = \pi/k_c$")
     a2.plot(f, B, "b-", lw=1.5, label=r"$B(f)$")
@@ -201,7 +199,6 @@ def plot_wnl_curve(curve, path: PathLike, f_mark: float = F_PAPER,
     _title(a1, title or default)
     fig.tight_layout()
     out = _savefig_atomic(fig, path)
-    plt.close(fig)
     return out
 
 
@@ -224,7 +221,7 @@ def plot_bifurcation_curve(delta_c: float, yc_coefficient: float, path: PathLike
     (star on the axis), compared with the 1D ``Delta_c`` (dotted line).
     ``L, f, crs`` build the default title.  Returns the absolute PNG path.
     """
-    fig, ax = plt.subplots(figsize=(6.0, 4.4))
+    fig, ax = new_figure(figsize=(6.0, 4.4))
     sets = []
     if delta is not None:
         sets.append((delta, yc, label, None))
@@ -271,7 +268,6 @@ def plot_bifurcation_curve(delta_c: float, yc_coefficient: float, path: PathLike
     _title(ax, title)
     fig.tight_layout()
     out = _savefig_atomic(fig, path)
-    plt.close(fig)
     return out
 
 

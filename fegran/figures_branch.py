@@ -10,11 +10,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Optional, Union
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from .atomic import save_figure
+from .figures import new_figure
 
 _COLOR = {"strip": "0.35", "+": "C0", "-": "C3"}
 
@@ -41,7 +40,7 @@ def branch_png(result, path: Union[str, Path], delta_c_1d: Optional[float] = Non
     ``delta_c_1d`` when both are given (supercritical case only).
     """
     path = Path(path)
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10.0, 4.2))
+    fig, (ax, bx) = new_figure(1, 2, figsize=(10.0, 4.2))
     cx = bx.twinx()
     for br in [result.strip] + list(result.branches):
         d = br.column("delta")
@@ -79,7 +78,4 @@ def branch_png(result, path: Union[str, Path], delta_c_1d: Optional[float] = Non
         bx.legend(handles=handles, fontsize=7, loc="upper right")
     fig.suptitle(title + "\nfilled: stable, open: unstable (quasi-static growth rates)", fontsize=9)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=dpi)

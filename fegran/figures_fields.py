@@ -43,6 +43,7 @@ from typing import List, Optional, Sequence, Tuple, Union
 import numpy as np
 
 from . import _dolfinx_compat as compat
+from .atomic import atomic_path, save_figure
 
 PathLike = Union[str, os.PathLike]
 
@@ -223,17 +224,14 @@ def density_figure(grid, delta: float, title: str, clim: Optional[Sequence[float
     ``img``: a rendering of :func:`render_field` to reuse.  Returns the
     figure (the caller saves and closes it).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .figures import new_figure
 
     clim = _clim(grid, clim)
     if img is None:
         img = render_field(grid, delta, clim)
     bw, bh = _box_inches(delta)
     fig_w = bw + 2.3
-    fig, ax = plt.subplots(figsize=(fig_w, bh + 1.5))
+    fig, ax = new_figure(figsize=(fig_w, bh + 1.5))
     _draw_box(ax, img, delta, _wrap(title, int(fig_w * 72 / 6.2)))
     _colorbar(fig, ax, clim)
     fig.tight_layout()
@@ -241,15 +239,8 @@ def density_figure(grid, delta: float, title: str, clim: Optional[Sequence[float
 
 
 def _save(fig, path: Path, dpi: int = 130) -> Path:
-    """Save atomically (a reader never sees half a PNG) and close."""
-    import matplotlib.pyplot as plt
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp.png")
-    fig.savefig(tmp, dpi=dpi)
-    plt.close(fig)
-    os.replace(tmp, path)
-    return path
+    """Save atomically (:func:`fegran.atomic.save_figure`; a reader never sees half a PNG)."""
+    return save_figure(fig, path, dpi=dpi)
 
 
 def density_png(problem_or_fields, path: PathLike, title: str, clim: Optional[Sequence[float]] = None,
@@ -310,10 +301,7 @@ def density_animation(grids: Sequence, delta: float, path_stem: PathLike, titles
     overall title.  Returns ``{"movie": path or None, "format": ...,
     "strip": path, "frames": n, "clim": [lo, hi]}``.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .figures import new_figure
 
     if not grids:
         raise ValueError("no frames")
@@ -338,18 +326,16 @@ def density_animation(grids: Sequence, delta: float, path_stem: PathLike, titles
             fig = density_figure(g, delta, t, clim=clim, img=im)
             fig.set_dpi(100)
             frames.append(_figure_rgb(fig))
-            plt.close(fig)
         h = max(f.shape[0] for f in frames) // 2 * 2           # even sizes (MP4 encoders want them)
         w = max(f.shape[1] for f in frames) // 2 * 2
         frames = [np.pad(f, ((0, max(0, h - f.shape[0])), (0, max(0, w - f.shape[1])), (0, 0)),
                          constant_values=255)[:h, :w] for f in frames]
         movie = stem.with_suffix("." + fmt)
-        tmp = movie.with_name(f".{movie.stem}.tmp.{fmt}")
-        if fmt == "gif":
-            imageio.mimsave(tmp, frames, format="GIF", duration=1.0 / fps, loop=0)
-        else:
-            imageio.mimsave(tmp, frames, format="FFMPEG", fps=fps)
-        os.replace(tmp, movie)
+        with atomic_path(movie) as tmp:
+            if fmt == "gif":
+                imageio.mimsave(tmp, frames, format="GIF", duration=1.0 / fps, loop=0)
+            else:
+                imageio.mimsave(tmp, frames, format="FFMPEG", fps=fps)
     # the static strip: one row of panels, one colour bar
     if strip_index is None:
         idx = np.unique(np.linspace(0, len(grids) - 1, min(strip_frames, len(grids))).round().astype(int))
@@ -357,7 +343,7 @@ def density_animation(grids: Sequence, delta: float, path_stem: PathLike, titles
         idx = np.unique(np.clip(np.asarray(strip_index, dtype=int), 0, len(grids) - 1))
     bw, bh = _box_inches(delta, height_max=5.0, width_max=2.8)
     m = len(idx)
-    fig, axes = plt.subplots(1, m + 1, figsize=(m * (bw + 0.3) + 1.6, bh + 1.5),
+    fig, axes = new_figure(1, m + 1, figsize=(m * (bw + 0.3) + 1.6, bh + 1.5),
                              gridspec_kw={"width_ratios": [1.0] * m + [0.06]})
     for j, (ax, k) in enumerate(zip(axes[:m], idx)):
         _draw_box(ax, imgs[k], delta, (strip_titles or titles)[k], wall_label=(j == m - 1), fontsize=8)

@@ -42,52 +42,16 @@ import dolfinx.fem
 import dolfinx.io
 
 from ._dolfinx_compat import function_space, xdmf_write_function
+from .atomic import atomic_path, write_text
 from .jsonutil import jsonable as _jsonable
 
 PathLike = Union[str, os.PathLike]
 
 
 # --------------------------------------------------------------------------- atomic files
-@contextmanager
-def atomic_path(path: PathLike, comm: Optional[MPI.Comm] = None) -> Iterator[Path]:
-    """Yield a temporary path next to ``path``; rename it to ``path`` only on success.
-
-    Collective over ``comm`` (default: serial): rank 0 owns the file system
-    operations, every rank gets the same temporary name.
-    """
-    path = Path(path)
-    rank = comm.rank if comm is not None else 0
-    tmp = None
-    if rank == 0:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        os.close(fd)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)      # mkstemp makes 0600; give the final file the usual mode
-    if comm is not None:
-        tmp = comm.bcast(tmp, root=0)
-    ok = False
-    try:
-        yield Path(tmp)
-        ok = True
-    finally:
-        if comm is not None:
-            ok = comm.allreduce(ok, op=MPI.LAND)
-        if rank == 0:
-            if ok:
-                os.replace(tmp, path)
-            elif os.path.exists(tmp):
-                os.remove(tmp)
-
-
 def write_json(path: PathLike, obj: Any, comm: Optional[MPI.Comm] = None) -> Path:
     """Write ``obj`` as strict JSON (NaN/inf become null), atomically; rank 0 writes."""
-    text = json.dumps(_jsonable(obj), indent=2, allow_nan=False) + "\n"
-    with atomic_path(path, comm) as tmp:
-        if comm is None or comm.rank == 0:
-            tmp.write_text(text)
-    return Path(path)
+    return write_text(path, json.dumps(_jsonable(obj), indent=2, allow_nan=False) + "\n", comm)
 
 
 def read_json(path: PathLike) -> Any:

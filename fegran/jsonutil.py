@@ -3,11 +3,12 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from .atomic import write_text
 
 
 def jsonable(o: Any) -> Any:
@@ -35,13 +36,8 @@ def dumps(o: Any, **kw) -> str:
 
 
 def write_text_atomic(path: Path, text: str) -> Path:
-    """Serial atomic write (temporary file + rename): a reader never sees half a file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-    return path
+    """Serial atomic write (:func:`fegran.atomic.write_text`): a reader never sees half a file."""
+    return write_text(path, text)
 
 
 def write_json_atomic(path: Path, data: Any) -> Path:

@@ -284,7 +284,7 @@ def _evolve_run(ctx: Context, case: dict, delta: float, nx: int, t_end: float, s
     """One time-dependent run from the strip density plus seeded noise (the paper's initial state)."""
     from .constitutive import get_crs
     from .evolve import EvolveConfig, Evolution, Runner
-    from .figures_evolve import density_png as snapshot_png
+    from .figures_evolve import snapshot_title
     from .figures_fields import density_png
 
     crs = get_crs(case["crs"])
@@ -294,8 +294,8 @@ def _evolve_run(ctx: Context, case: dict, delta: float, nx: int, t_end: float, s
     run_dir = ctx.out / "evolve" / f"{case['key']}_{tag}"
 
     def on_snapshot(runner, rec):
-        return snapshot_png(runner.evo, run_dir / "png" / f"density_{rec['index']:04d}.png", rec["t"],
-                            Yc=rec["Yc"], n_clusters=rec["n_clusters"])
+        return density_png(runner.evo, run_dir / "png" / f"density_{rec['index']:04d}.png",
+                           snapshot_title(runner.evo, rec["t"], Yc=rec["Yc"], n_clusters=rec["n_clusters"]))
 
     runner = Runner(evo, out=run_dir, checkpoint_every=50, snapshot_every=snapshot_every, progress=False,
                     on_snapshot=on_snapshot if snapshot_every else None)

@@ -65,11 +65,12 @@ def cmd_evolve(args) -> int:
     evo = Evolution(cfg, MPI.COMM_WORLD)
     on_snapshot = None
     if args.png:
-        from ..figures_evolve import density_png
+        from ..figures_evolve import snapshot_title
+        from ..figures_fields import density_png
 
         def on_snapshot(runner, rec):
-            return density_png(runner.evo, out / "png" / f"density_{rec['index']:05d}.png", rec["t"],
-                               Yc=rec["Yc"], n_clusters=rec["n_clusters"])
+            return density_png(runner.evo, out / "png" / f"density_{rec['index']:05d}.png",
+                               snapshot_title(runner.evo, rec["t"], Yc=rec["Yc"], n_clusters=rec["n_clusters"]))
 
     runner = Runner(evo, out=out, checkpoint_every=args.checkpoint_every, snapshot_every=args.snapshot_every,
                     progress=not args.no_progress, on_snapshot=on_snapshot)

@@ -14,7 +14,6 @@ are validated before anything is computed or written.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from . import add_common, crs_and_L, emit
@@ -80,6 +79,7 @@ def cmd_stability_curve(args) -> int:
         raise ParameterError("n", args.n, "an integer >= 2 (points of f)")
     # everything is validated: only now may the output directory be created
     from ..figures import marginal_curve_png
+    from ..jsonutil import write_json_atomic
     from ..stability import marginal_curve
 
     mc = marginal_curve(L, crs, n=args.n, cells=args.cells, degree=args.degree)
@@ -89,7 +89,7 @@ def cmd_stability_curve(args) -> int:
     out = _head(args, crs, L)
     out.update({k: v for k, v in mc.as_dict().items() if k not in ("L", "crs")})
     out["png"] = str(png)
-    (out_dir / f"{stem}.json").write_text(json.dumps(_jsonable(out), indent=1) + "\n")
+    write_json_atomic(out_dir / f"{stem}.json", out)
     emit(args, out, human=lambda d: (f"f1 = {d['f1']}, f2 = {d['f2']}  (L = {d['L']:g}, {d['crs']})\n"
                                      f"wrote {d['png']}"))
     return 0
