@@ -66,6 +66,11 @@ import numpy as np
 A_GROSSMAN = 1.0 - math.sqrt(3.0 / 8.0)   #: free-volume constant a of the mean free path
 GAMMA_PAPER = 2.26                         #: the paper's gamma in L = 32/(3 gamma) (Lx/d)^2 (1-r^2)
 NU_C = math.pi / (2.0 * math.sqrt(3.0))    #: area fraction of hexagonal close packing
+#: ``z <= 1 + CLOSE_PACKED_TOL`` counts as close-packed (the bound z >= 1 active): the one tolerance of the
+#: diagnostics (close-packed dofs and area), the active set of the 2D stability pencils and of the
+#: continuation tangent.  The bound-constrained SNES puts active dofs at z = 1 to round-off, and the
+#: inactive ones measured so far stay above 1 + 1e-3, so any value in between gives the same sets.
+CLOSE_PACKED_TOL = 1e-6
 
 
 def L_from_physical(Lx_over_d: float, one_minus_r2: float, gamma: float = GAMMA_PAPER) -> float:

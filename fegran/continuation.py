@@ -78,6 +78,7 @@ import dolfinx.fem.petsc
 import ufl
 
 from .clusters import PROMINENCE, column_density, count_clusters
+from .constitutive import CLOSE_PACKED_TOL
 from .errors import ConvergenceError, ParameterError
 from .solver import BorderScalar, BorderedSystem, SteadySolver, amplitude_scalar
 from .stability2d import LinearStability, Spectrum
@@ -336,6 +337,16 @@ class DeltaContinuation:
         ``|Yc|``; the targets are ``yc_first * 2^j``.
     """
 
+    # arclength step control (factors of the step ds; cos: W-cosine between successive tangents)
+    #: grow by this after an easy step (few Newton iterations, tangent turned less than COS_STRAIGHT)
+    DS_FACTOR_GROW = 1.6
+    #: shrink by this after a hard step (many iterations, or tangent turned more than COS_TURNING)
+    DS_FACTOR_SHRINK = 0.6
+    #: retry with this factor after a failed Newton solve
+    DS_FACTOR_FAILED = 0.5
+    COS_STRAIGHT = 0.99
+    COS_TURNING = 0.9
+
     def __init__(self, problem, preset: str = "lu", options: Optional[Dict[str, object]] = None,
                  ds: float = 0.05, ds_min: float = 1e-5, ds_max: float = 0.5, max_delta_step: float = 0.1,
                  target_iterations: int = 4, max_steps: int = 500, stability: Optional[str] = "quasistatic",
@@ -412,7 +423,7 @@ class DeltaContinuation:
         sysm.state_to_vec(sysm.x)
         sysm.jacobian(None, sysm.x, sysm.A, sysm.A)
         K = sysm.A.copy()
-        active = np.flatnonzero(self.problem.z.x.array[: self.n] <= 1.0 + 1e-10)
+        active = np.flatnonzero(self.problem.z.x.array[: self.n] <= 1.0 + CLOSE_PACKED_TOL)
         rhs = sysm.x.duplicate()
         rhs.set(0.0)
         k_delta = [s.name for s in sysm.scalars].index("delta")         # the (A1) row
@@ -481,7 +492,7 @@ class DeltaContinuation:
             except ConvergenceError as e:
                 log.info("%s: arclength step %.3g failed (%s); halving", branch.name, step, str(e)[:60])
                 self.set_state(x)
-                ds = 0.5 * step
+                ds = self.DS_FACTOR_FAILED * step
                 if ds < self.ds_min:
                     branch.status = "step-size underflow"
                     break
@@ -518,10 +529,10 @@ class DeltaContinuation:
                 break
             # step control: Newton iterations and the turning of the tangent
             cos = arc.dot(t, t_new)
-            if its <= max(1, self.target_iterations - 2) and cos > 0.99:
-                ds = min(1.6 * step, self.ds_max)
-            elif its > self.target_iterations + 1 or cos < 0.9:
-                ds = max(0.6 * step, self.ds_min)
+            if its <= max(1, self.target_iterations - 2) and cos > self.COS_STRAIGHT:
+                ds = min(self.DS_FACTOR_GROW * step, self.ds_max)
+            elif its > self.target_iterations + 1 or cos < self.COS_TURNING:
+                ds = max(self.DS_FACTOR_SHRINK * step, self.ds_min)
             else:
                 ds = step
             x, t = x_new, t_new

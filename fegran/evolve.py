@@ -128,7 +128,6 @@ from __future__ import annotations
 import json
 import logging
 import math
-import os
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -146,6 +145,7 @@ import dolfinx.io
 import dolfinx.mesh
 
 from . import _dolfinx_compat as compat
+from .atomic import atomic_path
 from .clusters import PROMINENCE, count_clusters
 from .constitutive import CRSet, get_crs
 from .errors import ConvergenceError, ParameterError, require_positive
@@ -297,6 +297,21 @@ class _SNESProblem:
         A.assemble()
 
 
+_R = PETSc.SNES.ConvergedReason
+#: not a PETSc reason: ``SNESSolve`` raised a ``PETSc.Error`` (e.g. an LU failure on a bad iterate)
+SNES_RAISED = -100
+
+
+def snes_reason_name(reason: int) -> str:
+    """``PETSc.SNES.ConvergedReason`` name of ``reason`` (e.g. ``"DIVERGED_MAX_IT"``)."""
+    if reason == SNES_RAISED:
+        return "SNES_RAISED"
+    for name in dir(_R):
+        if not name.startswith("_") and name != "ITERATING" and getattr(_R, name) == reason:
+            return name
+    return str(reason)
+
+
 @dataclass
 class StepResult:
     converged: bool
@@ -315,6 +330,8 @@ class Evolution:
 
     #: Newton never moves a density dof more than this fraction of its distance to 0 or to 1
     SAFEGUARD = 0.9
+    #: nor a log-pressure dof by more than this (a factor e^5 ~ 150 in p per Newton step)
+    LOG_PRESSURE_STEP_MAX = 5.0
 
     def __init__(self, cfg: EvolveConfig, comm: MPI.Comm = MPI.COMM_WORLD):
         self.cfg = cfg.validate()
@@ -451,7 +468,7 @@ class Evolution:
         """Close-packing safeguard: clip the Newton update ``x - y`` dof by dof.
 
         Each density dof may move at most ``SAFEGUARD`` of its distance to 0
-        (dilution) and to 1 (close packing), each log-pressure dof at most 5.
+        (dilution) and to 1 (close packing), each log-pressure dof at most ``LOG_PRESSURE_STEP_MAX``.
         A clipped iterate may carry a mass defect, but the *next* unclipped
         Newton step removes it exactly (the density rows of ``J y = R`` sum to
         the defect, see the module docstring), and convergence is only
@@ -468,7 +485,7 @@ class Evolution:
         hi = s * (1.0 - nt)                               # 1 - nt_new >= (1 - s)(1 - nt)
         dn_c = np.clip(dn, lo, hi)
         dpi = ya[self.own_p]
-        dpi_c = np.clip(dpi, -5.0, 5.0)
+        dpi_c = np.clip(dpi, -self.LOG_PRESSURE_STEP_MAX, self.LOG_PRESSURE_STEP_MAX)
         clipped = bool(np.any(dn_c != dn) or np.any(dpi_c != dpi))
         if clipped:
             ya[self.own_n] = -dn_c
@@ -490,20 +507,20 @@ class Evolution:
         ``p/(p+q)``, max norm): quadratic convergence puts the error at
         ``~newton_stol^2``.  Neither test may end on a clipped update (the
         safeguard's), so the converged iterate always carries the exact mass.
-        Returns a PETSc ``SNESConvergedReason`` (0: go on).
+        Returns a PETSc ``SNES.ConvergedReason`` (``CONVERGED_ITERATING``: go on).
         """
         fnorm = norms[2]
         if not math.isfinite(fnorm):
-            return -4                                     # DIVERGED_FNORM_NAN
+            return _R.DIVERGED_FNORM_NAN
         if it == 0:
             self._f0 = fnorm
-            return 3 if fnorm == 0.0 else 0               # CONVERGED_FNORM_ABS
+            return _R.CONVERGED_FNORM_ABS if fnorm == 0.0 else _R.CONVERGED_ITERATING
         if self._alpha != 1.0:                            # last update was clipped: go on
-            return -5 if it >= self.cfg.newton_max_it else 0
+            return _R.DIVERGED_MAX_IT if it >= self.cfg.newton_max_it else _R.CONVERGED_ITERATING
         if fnorm <= self.cfg.newton_rtol * self._f0:
-            return 2                                      # CONVERGED_FNORM_RELATIVE
+            return _R.CONVERGED_FNORM_RELATIVE
         if fnorm <= self._atol:
-            return 3                                      # CONVERGED_FNORM_ABS: round-off floor
+            return _R.CONVERGED_FNORM_ABS                 # the round-off floor
         y = snes.getSolutionUpdate().getArray(readonly=True)
         x = snes.getSolution().getArray(readonly=True)
         # the log-pressure counts by its share of the driving pressure p + q: in a
@@ -515,16 +532,16 @@ class Evolution:
         step_n = self.comm.allreduce(loc_n, op=MPI.MAX)
         step_p = self.comm.allreduce(loc_p, op=MPI.MAX)
         if max(step_n, step_p) < self.cfg.newton_stol:
-            return 4                                      # CONVERGED_SNORM_RELATIVE
+            return _R.CONVERGED_SNORM_RELATIVE
         # The energy rows of thermally dead jammed nodes (E = p t(z)/z ~ 1e-12) are so
         # badly scaled that their log p wanders by O(0.1) per iteration at the level of
         # the LU's accuracy; after a few iterations accept when the density and the
         # driving pressure have settled (their updates are the accuracy of the step).
         if it >= 6 and step_n < self.cfg.newton_loose_nt and step_p < self.cfg.newton_loose_p:
-            return 4
+            return _R.CONVERGED_SNORM_RELATIVE
         if it >= self.cfg.newton_max_it:
-            return -5                                     # DIVERGED_MAX_IT
-        return 0
+            return _R.DIVERGED_MAX_IT
+        return _R.CONVERGED_ITERATING
 
     # -- diagnostics forms ---------------------------------------------------
     def _build_diagnostics(self):
@@ -642,7 +659,7 @@ class Evolution:
         try:
             self.snes.solve(None, vec)
         except PETSc.Error:                               # e.g. a LU failure on a bad iterate
-            reason, its = -100, self.snes.getIterationNumber()
+            reason, its = SNES_RAISED, self.snes.getIterationNumber()
         else:
             reason, its = self.snes.getConvergedReason(), self.snes.getIterationNumber()
         self.u.x.scatter_forward()
@@ -736,9 +753,24 @@ class Runner:
     the same number of MPI ranks), ``result.json``.
     """
 
+    # step control (factors of the step size dt; ``err`` is the local-error estimate in units of the tolerance)
+    #: factor while the history is too short for an error estimate
+    DT_FACTOR_STARTUP = 1.25
+    #: largest and smallest factor of the local-error controller
+    DT_FACTOR_MAX = 2.0
+    DT_FACTOR_MIN = 0.2
+    #: safety factor of the controller ``dt_new = DT_SAFETY err^(-1/(p+1)) dt``
+    DT_SAFETY = 0.9
+    #: a step whose error estimate exceeds this is rejected and redone with the controller's dt
+    ERR_REJECT = 2.0
+    #: factor after a Newton failure
+    DT_FACTOR_NEWTON_FAILED = 0.25
+    #: a step that took this many Newton iterations or more does not grow dt
+    NEWTON_ITS_COSTLY = 7
+
     def __init__(self, evo: Evolution, out: Optional[PathLike] = None, checkpoint_every: int = 50,
                  snapshot_every: int = 50, progress: bool = True,
-                 on_snapshot: Optional[Callable[["Runner", dict], None]] = None, prominence: float = 0.1):
+                 on_snapshot: Optional[Callable[["Runner", dict], None]] = None, prominence: float = PROMINENCE):
         self.evo = evo
         self.cfg = evo.cfg
         self.comm = evo.comm
@@ -827,9 +859,8 @@ class Runner:
         arrays = {"u_n": self.evo.u_n.x.array}
         for i, h in enumerate(self.hist_u):
             arrays[f"hist_{i}"] = h
-        tmp = d / f"rank{self.comm.rank}.tmp.npz"
-        np.savez(tmp, **arrays)
-        os.replace(tmp, d / f"rank{self.comm.rank}.npz")
+        with atomic_path(d / f"rank{self.comm.rank}.npz") as tmp:     # one file per rank
+            np.savez(tmp, **arrays)
         self.comm.barrier()
         if self.comm.rank == 0:
             write_text_atomic(d / "state.json", json.dumps(self._state()))
@@ -885,7 +916,8 @@ class Runner:
             return
         d = self._subdir("snapshots")
         idx = len(self.snapshots)
-        np.savez(d / f"snap_{idx:05d}_r{self.comm.rank}.npz", u=self.evo.u_n.x.array)
+        with atomic_path(d / f"snap_{idx:05d}_r{self.comm.rank}.npz") as tmp:
+            np.savez(tmp, u=self.evo.u_n.x.array)
         rec = {"index": idx, "step": self.step_no, "t": self.t, "Yc": diag["Yc"],
                "n_clusters": diag["n_clusters"], "z_min": diag["z_min"]}
         self._write_xdmf(self.evo.u_n.x.array, self.t)
@@ -947,11 +979,12 @@ class Runner:
                 err = None
                 if res.converged and cfg.adaptive:
                     err = self._error_norm(self.t + dt, dt)
-                    if err is not None and err > 2.0 and dt > cfg.dt_min:
+                    if err is not None and err > self.ERR_REJECT and dt > cfg.dt_min:
                         # too inaccurate: redo with the controller's smaller step
                         evo.u.x.array[:] = evo.u_n.x.array
                         self.rejected += 1
-                        self.dt = max(cfg.dt_min, dt * max(0.2, 0.9 * err ** (-1.0 / (self.order + 1))))
+                        self.dt = max(cfg.dt_min, dt * max(self.DT_FACTOR_MIN,
+                                                           self.DT_SAFETY * err ** (-1.0 / (self.order + 1))))
                         continue
                 if not res.converged:
                     self.rejected += 1
@@ -961,8 +994,9 @@ class Runner:
                         if self.out is not None:
                             path = str(self.out / "checkpoint")
                         raise ConvergenceError(f"Newton failed at t = {self.t:.6g} with dt = {dt:.3g} "
-                                               f"(SNES reason {res.reason}, {res.newton_its} its)", path=path)
-                    self.dt = max(cfg.dt_min, 0.25 * dt)
+                                               f"(SNES reason {snes_reason_name(res.reason)}, {res.newton_its} its)",
+                                               path=path)
+                    self.dt = max(cfg.dt_min, self.DT_FACTOR_NEWTON_FAILED * dt)
                     continue
                 # accepted
                 nt_new = evo.nt_owned(evo.u)
@@ -981,12 +1015,13 @@ class Runner:
                 # its iteration count, so longer steps pay off up to ~10 iterations
                 if cfg.adaptive:
                     if err is None:
-                        grow = 1.25
+                        grow = self.DT_FACTOR_STARTUP
                     elif err == 0.0:
-                        grow = 2.0
+                        grow = self.DT_FACTOR_MAX
                     else:
-                        grow = min(2.0, max(0.2, 0.9 * err ** (-1.0 / (self.order + 1))))
-                    if res.newton_its >= 7:
+                        grow = min(self.DT_FACTOR_MAX, max(self.DT_FACTOR_MIN,
+                                                           self.DT_SAFETY * err ** (-1.0 / (self.order + 1))))
+                    if res.newton_its >= self.NEWTON_ITS_COSTLY:
                         # costly Newton: do not grow.  (Never shrink for it: Newton effort
                         # that does not fall with dt would spiral dt down to nothing.)
                         grow = min(grow, 1.0)

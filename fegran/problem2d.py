@@ -48,7 +48,7 @@ import dolfinx.fem
 import dolfinx.mesh
 
 from ._dolfinx_compat import function_space
-from .constitutive import CRSet, get_crs
+from .constitutive import CLOSE_PACKED_TOL, CRSet, get_crs
 from .errors import ParameterError, require_positive
 from .mesh import graded_box
 from .stability import solve_stability
@@ -239,7 +239,7 @@ class SteadyProblem:
             "t_wall": self.crs.ufl(zc)[0] * D * ds(DRIVING_WALL),
             "wall_len": D * ds(DRIVING_WALL),
         }
-        self._cp_tol = dolfinx.fem.Constant(self.mesh, 1e-6)
+        self._cp_tol = dolfinx.fem.Constant(self.mesh, CLOSE_PACKED_TOL)
         self._func_ufl["close_packed_area"] = ufl.conditional(ufl.le(z, 1.0 + self._cp_tol), 1.0, 0.0) * D * dx
 
         # Compiled forms (JIT once; Constants change without recompiling).
@@ -375,7 +375,7 @@ class SteadyProblem:
         hi = float(a.max()) if a.size else -np.inf
         return self.comm.allreduce(lo, op=MPI.MIN), self.comm.allreduce(hi, op=MPI.MAX)
 
-    def close_packed_dofs(self, tol: float = 1e-6) -> int:
+    def close_packed_dofs(self, tol: float = CLOSE_PACKED_TOL) -> int:
         """Number of z dofs at close packing (``z <= 1 + tol``): where the bound z >= 1 is active.
 
         Nonzero with zero :meth:`close_packed_area` means the cluster *touches*
@@ -384,7 +384,7 @@ class SteadyProblem:
         n = self.V.dofmap.index_map.size_local * self.V.dofmap.index_map_bs
         return int(self.comm.allreduce(int(np.sum(self.z.x.array[:n] <= 1.0 + tol)), op=MPI.SUM))
 
-    def close_packed_area(self, tol: float = 1e-6) -> float:
+    def close_packed_area(self, tol: float = CLOSE_PACKED_TOL) -> float:
         """Physical area (units L_x^2) where ``z <= 1 + tol``: the dead core of close packing."""
         self._cp_tol.value = float(tol)
         return self._integral("close_packed_area")

@@ -103,6 +103,7 @@ from slepc4py import SLEPc
 import dolfinx.fem
 import dolfinx.fem.petsc
 
+from .constitutive import CLOSE_PACKED_TOL
 from .errors import ConvergenceError, ParameterError
 
 log = logging.getLogger("fegran")
@@ -316,7 +317,7 @@ class LinearStability:
     """
 
     def __init__(self, problem, metric: str = "quasistatic", nev: int = 6, tol: float = 1e-10,
-                 target: float = -1e-3, active_tol: float = 1e-8, max_it: int = 400):
+                 target: float = -1e-3, active_tol: float = CLOSE_PACKED_TOL, max_it: int = 400):
         if metric not in METRICS:
             raise ParameterError("metric", metric, f"one of {METRICS}")
         if nev < 1:
