@@ -41,7 +41,7 @@
 #
 # Unknowns: the density $\tilde n = n/n_c = 1/z$ and the log-pressure
 # $\pi = \log p$ ($T = p\, t(z)$), on the physical box.  Mass and energy
-# (model.md; derivation in `docs/evolve.md`):
+# (docs/model.md; derivation in `docs/evolve.md`):
 #
 # $$
 # \partial_t \tilde n = D\nabla^2 p, \qquad

@@ -96,7 +96,7 @@ def say(*a):
 # -
 
 # Settings: the paper's $\mathcal{L}$, one point inside the instability
-# interval ($f = 0.030$, where model.md tabulates $\sigma_{\min} = -13.948$)
+# interval ($f = 0.030$, where docs/model.md tabulates $\sigma_{\min} = -13.948$)
 # and the paper's showcase $f = 0.0378$.
 
 # +
@@ -148,7 +148,7 @@ say(f"marginal stability at f = {f:g}: sigma_min = {st.sigma_min:.6g}, k_c = {st
 st_paper = solve_stability(L, f_paper, crs, cells=cells)
 say(f"at the paper's f = {f_paper:g}: sigma_min = {st_paper.sigma_min:+.4g} -> "
       + (f"Delta_c = {st_paper.delta_c:.4g}" if st_paper.unstable else
-         "the strip is linearly stable (the paper reports Delta_c ~ 1.28: the known fidelity gap, model.md)"))
+         "the strip is linearly stable (the paper reports Delta_c ~ 1.28: the known fidelity gap, docs/model.md)"))
 # -
 
 # A picture of the state and its critical mode: density $n/n_c = 1/Z$

@@ -3,7 +3,7 @@ r"""Time-dependent, friction-dominated hydrodynamics of the driven granular gas.
 The paper checks its steady theory with time-dependent simulations (its Figs.
 2-4) in which shear viscosity is replaced by a small friction force
 ``-n v/tau``.  This module solves the friction-dominated limit of those
-equations (model.md, "Time-dependent model"); the full derivation and the
+equations (docs/model.md, "Time-dependent model"); the full derivation and the
 scaling constants are in ``docs/evolve.md``.  Summary:
 
 Model (scaled)

@@ -10,7 +10,7 @@ own:
 * axis labels carry the paper's symbols and equation labels;
 * titles carry the parameters: ``L`` (plain "L": mathtext's ``\mathcal``
   falls back to STIX with log noise on stderr), the CR set, and the paper's
-  values where fegran's differ (the fidelity gap of ``model.md``);
+  values where fegran's differ (the fidelity gap of ``docs/model.md``);
 * the paper's showcase ``f = 0.0378`` is a dash-dot line, as in its Fig. 1.
 
 Figures:
@@ -96,7 +96,7 @@ def marginal_curve_png(curve, path: PathLike, f_mark: Optional[float] = F_PAPER,
     hence the logarithmic axis.  ``L_paper``: the paper's L of the same
     physical box, shown in the title when the CR set rescales it.
     ``paper_delta_c``: the paper's reported value at ``f_mark`` (open
-    diamond, for comparison only; see the fidelity gap in ``model.md``),
+    diamond, for comparison only; see the fidelity gap in ``docs/model.md``),
     ``None`` to omit.
     """
     path = Path(path)

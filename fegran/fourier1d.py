@@ -18,7 +18,7 @@ which satisfies ``psi_y = 0`` at ``y = 0, Delta`` (F30) term by term.  With
 .. math::  \int_0^1 [1/z(\psi)]_0\, dx = f                                     \qquad (FG3)
 
 (FG2) at x = 1 is (F40) with ``lambda`` a global unknown; its definition
-``lambda = ∫∫Q/∫H`` follows from integrating the n = 0 equation (model.md),
+``lambda = ∫∫Q/∫H`` follows from integrating the n = 0 equation (docs/model.md),
 and (FG3) is the mass constraint (F60) ``(1/Delta)∫∫ dx dy/z = f``, which
 fixes ``lambda``.  Discretisation: Chebyshev collocation on the Gauss-Lobatto
 points of [0, 1] in x (the boundary rows carry the boundary conditions),

@@ -3,7 +3,7 @@ r"""The 2D steady problem (F20)-(F60) as one declarative object.
 The physical box is :math:`[0,1]\times[0,\Delta]`; x = 0 is the elastic wall
 where the cluster sits, x = 1 the driving wall.  Unknowns are the inverse
 density ``z = n_c/n`` and one global scalar, the multiplier ``lam`` of the
-wall condition (F40) (design/model.md): integrating (energy2)
+wall condition (F40) (docs/model.md): integrating (energy2)
 over the box shows that any solution satisfies the definition of ``lam`` in
 (F40), so ``lam`` is a free unknown and its equation is the mass constraint
 (F60).  With a test function ``v``
@@ -418,7 +418,7 @@ class SteadyProblem:
         """Derived output fields as functions of the nodal z values (used by :mod:`fegran.io`).
 
         ``n = 1/z`` (density in units of n_c), ``T = t(z)/<t>_wall`` (the
-        temperature at constant pressure, ``T ∝ t(z)`` (design/model.md), scaled to 1 on
+        temperature at constant pressure, ``T ∝ t(z)`` (docs/model.md), scaled to 1 on
         average over the driving wall) and ``psi = int_1^z F`` (F20).
         """
         crs = self.crs

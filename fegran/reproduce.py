@@ -8,7 +8,7 @@ so a second call reuses completed stages and an interrupted run resumes
 where it stopped.  At the end ``report.json`` (every number) and
 ``report.md`` (the table "paper vs fegran" with the figures) are written.
 
-The paper's parameters are ``L = 1.25e4``, ``f = 0.0378``; model.md's known
+The paper's parameters are ``L = 1.25e4``, ``f = 0.0378``; docs/model.md's known
 gap (the strip state is linearly *stable* there with the Grossman CRs as
 reconstructed) means the ratio experiments are also run at the matched
 ``f*`` where fegran's own ``Delta_c(f*) = 1.28`` and the bifurcation is
@@ -467,7 +467,7 @@ def write_report(ctx: Context) -> Path:
                   "Near threshold each discretisation's own Delta_c decides (exponential slowdown: a run that "
                   "is not yet steady is marked).", ""]
     lines += ["", "## The known fidelity gap", "",
-              "With the Grossman constitutive relations as reconstructed in `model.md`, the strip state at the "
+              "With the Grossman constitutive relations as reconstructed in `docs/model.md`, the strip state at the "
               "paper's showcase point is linearly stable (f = 0.0378 lies above the upper end f2 of the "
               "instability interval), whereas the paper reports Delta_c ≈ 1.28 there. No constant is tuned "
               "to close this gap; the experiments that need the paper's ratio Delta/Delta_c are repeated at "

@@ -28,7 +28,7 @@ Design (why this one):
   the y-independent sector exactly where ``lam`` is extremal along the strip
   family, i.e. where (F130)-(F150) has ``k_c = 0`` -- the ends f1, f2 of the
   instability interval (at L = 12500, lam(f) of the strip peaks at
-  f ~ 0.037, model.md's f2).  The mass row regularises it.  At the pitchfork
+  f ~ 0.037, docs/model.md's f2).  The mass row regularises it.  At the pitchfork
   itself *both* are singular, with null vector ``(phi, 0)``,
   ``phi ~ Y(x) cos(pi eta)`` (its mass row entry ``-int phi/z^2`` vanishes
   by antisymmetry): a bifurcation point is a singular point of the full

@@ -499,7 +499,7 @@ def delta_c_crossings(L: float, target: float, crs: Optional[CRSet] = None,
 
     ``Delta_c = target`` is ``sigma_min(f) = -(pi/target)^2``; Brent's method on
     each monotone side of the sampled curve.  Used for the matched point ``f*``
-    of model.md (``Delta_c(f*) = 1.28``, the paper's value at its showcase
+    of docs/model.md (``Delta_c(f*) = 1.28``, the paper's value at its showcase
     point).  Returns ``[]`` when ``target`` is below the curve's minimum.
     """
     crs = crs or get_crs()

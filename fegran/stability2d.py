@@ -32,7 +32,7 @@ on the mass matrix).  They differ in what a nonzero ``sigma`` means.
     for the 1D/2D comparison and for locating crossings, not for stability.
 
 ``metric="quasistatic"`` (default) -- growth rates of the friction-dominated model
-    The time-dependent model of ``model.md`` (the one :mod:`fegran.evolve`
+    The time-dependent model of ``docs/model.md`` (the one :mod:`fegran.evolve`
     integrates) in the limit of fast pressure equilibration, ``D -> inf``:
     the pressure is uniform, ``p = P(t)``, ``T = P t(z)``, the velocity is a
     potential flow ``v = z grad(phi)`` (``phi = -D delta p``), and

@@ -11,7 +11,7 @@ Two independent methods:
   with the mass integral carried as a third unknown, and a Brent root search on
   ``log(z0 - 1)`` so that ``∫ 1/Z = f``.
 * :func:`solve_strip_fe` -- dolfinx finite elements on an interval graded
-  toward x = 0, unknowns ``z`` and the multiplier ``lam`` (model.md), Newton
+  toward x = 0, unknowns ``z`` and the multiplier ``lam`` (docs/model.md), Newton
   (module :mod:`fegran.strip_fe`).
 
 Feasible area fractions: ``0 < f < f_max(L)``, where ``f_max`` is the limit

@@ -1,7 +1,7 @@
 r"""The strip state by dolfinx finite elements on a 1D mesh graded toward x = 0.
 
 The y-independent solution of (energy2)/(F20) with (F30), (F40) and the mass
-constraint (F60), written as in ``model.md``: unknowns ``z`` (Lagrange P1 or P2
+constraint (F60), written as in ``docs/model.md``: unknowns ``z`` (Lagrange P1 or P2
 on :func:`fegran.mesh.graded_interval`) and the scalar multiplier ``lam`` of
 (F40), with the weak form
 

@@ -2,7 +2,7 @@
 
 Every check compares fegran's numbers with an independent computation written
 here: finite differences, the physical CRs kappa(n, T, d), I(n, T, d), p(n, T)
-of model.md written out in the test, or 2D Chapman-Enskog values.
+of docs/model.md written out in the test, or 2D Chapman-Enskog values.
 """
 import math
 
@@ -55,7 +55,7 @@ def test_psi_derivatives_against_finite_differences_in_psi(name):
 
 
 # ---------------------------------------------------------------------------
-# the physical CRs of model.md, written here in terms of n, T, d
+# the physical CRs of docs/model.md, written here in terms of n, T, d
 # ---------------------------------------------------------------------------
 D = 1.0                                   # grain diameter (the test's unit of length)
 N_C = 2.0 / (math.sqrt(3.0) * D**2)       # hexagonal close packing
@@ -63,7 +63,7 @@ ONE_MINUS_R2 = 1e-3
 
 
 def grossman_physical(n, T, a=A_GROSSMAN, gamma=GAMMA_PAPER):
-    """(p, kappa, I) of Grossman, Zhou & Ben-Naim, model.md."""
+    """(p, kappa, I) of Grossman, Zhou & Ben-Naim, docs/model.md."""
     p = n * T * (N_C + n) / (N_C - n)
     ell = (N_C - n) / (math.sqrt(8.0) * n * D * (N_C - a * n))
     kappa = n * ell * np.sqrt(T)
@@ -72,7 +72,7 @@ def grossman_physical(n, T, a=A_GROSSMAN, gamma=GAMMA_PAPER):
 
 
 def jr_physical(n, T):
-    """(p, kappa, I) of Jenkins & Richman in the 2D forms of model.md (nu = pi n d^2/4)."""
+    """(p, kappa, I) of Jenkins & Richman in the 2D forms of docs/model.md (nu = pi n d^2/4)."""
     nu = math.pi * n * D**2 / 4.0
     G = nu * (1 - 7 * nu / 16) / (1 - nu) ** 2
     p = n * T * (1 + 2 * G)
@@ -120,7 +120,7 @@ def test_grossman_dilute_forms_and_conversion_of_L():
 
 @pytest.mark.parametrize("name", SETS)
 def test_F_Q_H_and_L_follow_from_the_physical_crs(name):
-    """(energy2) from p = const, div(kappa grad T) = I, scaled by L_x (model.md).
+    """(energy2) from p = const, div(kappa grad T) = I, scaled by L_x (docs/model.md).
 
     At constant p, T = T0 t(z).  In x = X/L_x, div(kappa T0 t' grad z) = L_x^2 I;
     fegran writes div(F grad z) = L_crs Q.  So, with n = n_c/z:

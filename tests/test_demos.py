@@ -5,7 +5,7 @@ instead), the steady-state demo also under ``mpirun -n 2``.  A demo prints a JSO
 summary as its last line (``demo result: {...}``); the checks compare its numbers
 with references that do not come from the demo's own method:
 
-* strip/stability: model.md's table (shooting, tolerance 1e-11) and shooting vs FE;
+* strip/stability: docs/model.md's table (shooting, tolerance 1e-11) and shooting vs FE;
 * steady 2D: the weakly nonlinear prediction MT420 (1D ODEs) and serial vs MPI;
 * continuation: the 1D critical aspect ratio, MT420, the mirror symmetry of the branches;
 * time-dependent: exact mass conservation, the quasi-static growth rate of
@@ -61,7 +61,7 @@ def assert_png(path) -> None:
 def test_demo_strip_stability(tmp_path):
     d = run_demo("demo_strip_stability.py", tmp_path)
     assert d["tiny"] is True
-    # model.md, reference table (shooting, 1e-11): z(0) = 6.31544, sigma_min = -13.948 at f = 0.030,
+    # docs/model.md, reference table (shooting, 1e-11): z(0) = 6.31544, sigma_min = -13.948 at f = 0.030,
     # sigma_min = +0.514 (stable) at f = 0.0378
     assert d["z0_shooting"] == pytest.approx(6.31544, abs=1e-5)
     assert abs(d["z0_fe"] - d["z0_shooting"]) < 1e-5 * d["z0_shooting"]
@@ -69,7 +69,7 @@ def test_demo_strip_stability(tmp_path):
     assert d["sigma_min"] == pytest.approx(-13.948, abs=2e-3)
     assert d["delta_c"] == pytest.approx(0.8412, abs=2e-4)
     assert d["sigma_min_paper_f"] == pytest.approx(0.514, abs=2e-3)
-    # model.md: the upper end of the instability interval is f2 ~ 0.037, below the paper's 0.0378
+    # docs/model.md: the upper end of the instability interval is f2 ~ 0.037, below the paper's 0.0378
     assert 0.0 < d["f1"] < 1e-3 and 0.036 < d["f2"] < 0.0378
     # Delta_c(0.030) = 0.84 < 1.28, so the two crossings Delta_c = 1.28 bracket f = 0.030
     lo, hi = d["f_star"]

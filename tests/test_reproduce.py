@@ -19,7 +19,7 @@ def test_stages_report_and_cache(tmp_path, tiny):
     st = res["stages"]
     assert set(st) == {"marginal", "wnl", "steady"}          # steady pulls in what it needs
     g = st["marginal"]["grossman"]
-    # the paper's point is stable with these CRs (model.md's gap); the matched f* brackets the minimum
+    # the paper's point is stable with these CRs (docs/model.md's gap); the matched f* brackets the minimum
     assert g["unstable_paper_f"] is False and len(g["f_star"]) == 2
     assert g["f1"] < g["f_star"][0] < g["f_star"][1] < g["f2"]
     # the supercritical f* is chosen by the WNL sign of B, not assumed

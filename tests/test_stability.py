@@ -1,4 +1,4 @@
-"""Marginal stability (F130)-(F150): SLEPc against shooting, model.md's table, the marginal curve."""
+"""Marginal stability (F130)-(F150): SLEPc against shooting, docs/model.md's table, the marginal curve."""
 import math
 
 import numpy as np
@@ -15,7 +15,7 @@ from fegran.strip import shoot
 from fegran.strip_fe import solve_strip_fe
 
 L_PAPER = 12500.0
-# model.md's table (independent shooting): f, sigma_min, Delta_c (None: stable)
+# docs/model.md's table (independent shooting): f, sigma_min, Delta_c (None: stable)
 TABLE = [(0.0378, 0.514, None), (0.034, -8.111, 1.1031), (0.030, -13.948, 0.8412)]
 
 
@@ -84,7 +84,7 @@ def test_instability_interval_brackets_sign_changes_of_the_shooting_sigma():
     """f1, f2 by FE root-finding; checked by the independent shooting sigma just outside/inside."""
     crs = get_crs("grossman")
     f1, f2 = instability_interval(L_PAPER, crs)
-    assert 0 < f1 < 0.030 < 0.034 < f2 < 0.0378          # model.md: f2 ~ 0.037, 0.0378 stable
+    assert 0 < f1 < 0.030 < 0.034 < f2 < 0.0378          # docs/model.md: f2 ~ 0.037, 0.0378 stable
     for fb, d in ((f1, 1e-2), (f2, 1e-3)):
         below = sigma_min(L_PAPER, fb * (1 - d), crs, method="shooting", rtol=1e-12)
         above = sigma_min(L_PAPER, fb * (1 + d), crs, method="shooting", rtol=1e-12)

@@ -28,7 +28,7 @@ from fegran.problem2d import SteadyProblem
 from fegran.solver import SteadySolver, amplitude_scalar
 
 L, F_AREA = 12500.0, 0.030
-DELTA_BELOW = 0.7      # below Delta_c = 0.8412 (model.md): the strip is the only state
+DELTA_BELOW = 0.7      # below Delta_c = 0.8412 (docs/model.md): the strip is the only state
 DELTA_ABOVE = 1.0      # above: a broken state is reachable from strip + mode at fixed Delta
 A_BROKEN = 8.0         # amplitude of the start that reaches it (see test_perturbed_start_breaks_symmetry)
 

@@ -1,4 +1,4 @@
-"""The strip state: shooting against model.md's table, FE against shooting, FE convergence order."""
+"""The strip state: shooting against docs/model.md's table, FE against shooting, FE convergence order."""
 import math
 
 import numpy as np
@@ -9,7 +9,7 @@ from fegran.errors import ParameterError
 from fegran.strip import check_f, f_max, shoot
 from fegran.strip_fe import errors_against, solve_strip_fe
 
-# model.md, "Reference values with these CRs" (independent shooting, tolerances 1e-11)
+# docs/model.md, "Reference values with these CRs" (independent shooting, tolerances 1e-11)
 TABLE = [  # L, f, z(0), z(1)
     (12500.0, 0.0378, 2.69556, 139.657),
     (12500.0, 0.034, 4.01332, 139.599),

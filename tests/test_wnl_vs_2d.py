@@ -41,7 +41,7 @@ import pytest
 
 L_PAPER = 12500.0
 F_SUPER = 0.030          #: Grossman, B = 2.67 (supercritical, large B)
-F_STAR = 0.023152        #: Grossman matched point of model.md: Delta_c(f*) = 1.28, B = 0.487
+F_STAR = 0.023152        #: Grossman matched point of docs/model.md: Delta_c(f*) = 1.28, B = 0.487
 F_JR = 0.0378            #: the paper's f, Jenkins-Richman CRs at the same box (B = 0.81)
 F_SUB = 0.034            #: Grossman, B = -1.04 (subcritical)
 MESH = dict(nx=24, ny=8)  #: P2; pitchfork 2e-5 from pi/k_c, ~1-6 s per branch

@@ -5,7 +5,7 @@ For L = 12500 (the paper's), P2 finite elements on a small graded mesh:
 1. the + branch of :class:`fegran.continuation.DeltaContinuation` from the
    discrete pitchfork ``Delta_bif`` (amplitude steps at fixed ``Y_c``, then
    pseudo-arclength) at the supercritical points f = 0.030 (Grossman CRs),
-   the matched ``f*`` of model.md (``Delta_c(f*) = 1.28``, the supercritical
+   the matched ``f*`` of docs/model.md (``Delta_c(f*) = 1.28``, the supercritical
    side, computed by :func:`fegran.stability.delta_c_crossings`) and f = 0.0378 with the
    Jenkins-Richman CRs of the same box; table of ``eps = Delta/Delta_bif - 1``,
    ``|Y_c|_2D``, ``|Y_c|_MT420 = 2/(pi^2 B^{1/2}) eps^{1/2}`` (``B`` from

@@ -39,7 +39,7 @@ def register(sub) -> None:
                    help="route for the samples (default chebyshev, fast); zeros and f* use the same route")
     q.add_argument("--n-x", type=int, default=None, help="Chebyshev intervals")
     q.add_argument("--delta-match", type=float, default=1.28,
-                   help="Delta_c of the matched f* (model.md; default 1.28)")
+                   help="Delta_c of the matched f* (docs/model.md; default 1.28)")
     q.add_argument("--f-mark", type=float, default=0.0378, help="f marked by a dash-dot line (default 0.0378)")
     q.add_argument("--no-png", action="store_true", help="skip the figure")
     q.set_defaults(func=run_curve)
