@@ -71,18 +71,15 @@ import os
 import time
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from mpi4py import MPI
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from mpi4py import MPI  # noqa: E402
-
-from fegran.constitutive import get_crs  # noqa: E402
-from fegran.figures import crs_label, marginal_curve_png  # noqa: E402
-from fegran.stability import delta_c_crossings, instability_interval, marginal_curve, solve_stability  # noqa: E402
-from fegran.strip import shoot  # noqa: E402
-from fegran.strip_fe import errors_against, solve_strip_fe  # noqa: E402
+from fegran.atomic import save_figure
+from fegran.constitutive import get_crs
+from fegran.figures import crs_label, marginal_curve_png, new_figure
+from fegran.stability import delta_c_crossings, instability_interval, marginal_curve, solve_stability
+from fegran.strip import shoot
+from fegran.strip_fe import errors_against, solve_strip_fe
 
 rank0 = MPI.COMM_WORLD.rank == 0
 
@@ -159,7 +156,7 @@ say(f"at the paper's f = {f_paper:g}: sigma_min = {st_paper.sigma_min:+.4g} -> "
 png_strip = out / "strip_state.png"
 x = np.linspace(0.0, 1.0, 401)
 if rank0:
-    fig, ax = plt.subplots(figsize=(6.0, 3.8))
+    fig, ax = new_figure(figsize=(6.0, 3.8))      # a matplotlib Figure on its own Agg canvas (no pyplot)
     ax.semilogy(x, 1.0 / strip.Z_at(x), "k-", lw=1.5, label="shooting")
     ax.semilogy(fe.x, 1.0 / fe.Z, "o", ms=2.5, mfc="none", color="C0", label=f"FE, P2, {cells} cells (nodes)")
     ax.axvline(1.0, color="red", lw=3)
@@ -177,9 +174,7 @@ if rank0:
                  rf"$\Delta_c = \pi/k_c$ = {st.delta_c:.4g}; scaled, dimensionless units", fontsize=9)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    out.mkdir(parents=True, exist_ok=True)
-    fig.savefig(png_strip, dpi=130)
-    plt.close(fig)
+    save_figure(fig, png_strip, dpi=130)          # atomic: written under a temporary name, then renamed
 # -
 
 # ### The marginal curve

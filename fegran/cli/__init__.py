@@ -94,21 +94,64 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+class _Stderr(logging.StreamHandler):
+    """A handler on whatever ``sys.stderr`` is when a record is emitted (pytest swaps it per test)."""
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value):      # StreamHandler.__init__ assigns it; the property always wins
+        pass
+
+
+class _QuietRoot(logging.Filter):
+    """Drops records below WARNING that are logged *directly* on the root logger, unless ``-v``.
+
+    That is where the JIT's compiler chatter comes from: FFCx runs cffi with
+    ``verbose=True``, whose setuptools build logs every ``gcc`` command line at
+    INFO on the root logger, and FFCx's import installs a root handler
+    (``logging.basicConfig()``).  A logger filter sees only the records of its
+    own logger, so records of other loggers that propagate to the root (a
+    library's warnings, or the user's own logging) pass unchanged; the root
+    logger's level and handlers are left alone.
+    """
+
+    verbose = False
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return self.verbose or record.levelno >= logging.WARNING
+
+
+_HANDLER: Optional[logging.Handler] = None
+_QUIET_ROOT = _QuietRoot()
+
+
+def configure_logging(verbose: bool = False) -> None:
+    """fegran's logging for the command line; idempotent (one handler, however often ``main`` runs).
+
+    fegran logs through the ``"fegran"`` logger only: progress at INFO (rank 0
+    only under mpirun: every rank computes the same diagnostics), debug with
+    ``-v``.  The JIT's compiler lines are silent unless ``-v`` (:class:`_QuietRoot`).
+    """
+    global _HANDLER
+    if _HANDLER is None:
+        _HANDLER = _Stderr()
+        _HANDLER.setFormatter(logging.Formatter("fegran: %(message)s"))
+        log.addHandler(_HANDLER)
+        log.propagate = False
+        logging.getLogger().addFilter(_QUIET_ROOT)
+    _QUIET_ROOT.verbose = bool(verbose)
+    log.setLevel(logging.DEBUG if verbose else (logging.INFO if _rank() == 0 else logging.WARNING))
+
+
 def main(argv: Optional[List[str]] = None) -> int:
     from ..errors import ConvergenceError, ParameterError
 
     parser = build_parser()
     args = parser.parse_args(argv)
-    # only fegran's own logger: ffcx/JIT chatter stays quiet unless --verbose
-    handler = logging.StreamHandler(sys.stderr)
-    handler.setFormatter(logging.Formatter("fegran: %(message)s"))
-    log.addHandler(handler)
-    verbose = getattr(args, "verbose", False)
-    # under mpirun only rank 0 reports progress (every rank computes the same diagnostics)
-    log.setLevel(logging.DEBUG if verbose else (logging.INFO if _rank() == 0 else logging.WARNING))
-    log.propagate = False
-    # the JIT (ffcx/setuptools) logs compiler lines at INFO on the root logger: quiet unless --verbose
-    logging.getLogger().setLevel(logging.DEBUG if verbose else logging.WARNING)
+    configure_logging(getattr(args, "verbose", False))
     try:
         return int(args.func(args) or 0)
     except ParameterError as e:
