@@ -7,7 +7,7 @@ import pytest
 
 from fegran.cli import main
 from fegran.constitutive import get_crs
-from fegran.stability import solve_stability
+from fegran.stability import sigma_min, solve_stability
 from fegran.strip import shoot
 
 
@@ -51,9 +51,9 @@ def test_stability_json_stable_and_unstable(capsys):
     assert {"sigma_min", "kc", "delta_c", "unstable"} <= set(d)
     assert d["unstable"] is False and d["kc"] is None and d["delta_c"] is None and d["sigma_min"] > 0
     d = _run_json(capsys, ["stability", "--L", "12500", "--f", "0.034", "--json"])
-    assert d["unstable"] is True
-    assert d["delta_c"] == pytest.approx(1.1031, rel=1e-3)
-    assert d["kc"] == pytest.approx(math.pi / d["delta_c"], rel=1e-12)
+    assert d["delta_c"] == pytest.approx(1.1031, rel=1e-3)                  # docs/model.md's table
+    # k_c against the independent Pruefer shooting (not against its own definition pi/Delta_c)
+    assert d["kc"] == pytest.approx(math.sqrt(-sigma_min(12500.0, 0.034, method="shooting")), rel=1e-7)
     # --a reaches the CRs
     e = _run_json(capsys, ["stability", "--L", "12500", "--f", "0.034", "--a", "0.3", "--json"])
     assert e["a"] == 0.3 and e["sigma_min"] != d["sigma_min"]

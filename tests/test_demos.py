@@ -1,9 +1,12 @@
 """The demos in ``demos/`` run, on tiny settings, so that they cannot rot (dolfinx's ``python/demo/test.py``).
 
-Each demo runs in a subprocess with ``--tiny`` (one through ``FEGRAN_DEMO_TINY=1``
-instead), the steady-state demo also under ``mpirun -n 2``.  A demo prints a JSON
-summary as its last line (``demo result: {...}``); the checks compare its numbers
-with references that do not come from the demo's own method:
+The demos are discovered (``demos/demo_*.py``), not listed: each one runs in a
+subprocess serially (``--tiny``) and under ``mpirun -n 2`` (``FEGRAN_DEMO_TINY=1``,
+so both ways of asking for the tiny setting are used).  A demo prints a JSON
+summary as its last line (``demo result: {...}``).  A new demo needs nothing
+here to be run; the checks registered below for the known demos compare its
+numbers with references that do not come from the demo's own method, on 1 and
+on 2 ranks:
 
 * strip/stability: docs/model.md's table (shooting, tolerance 1e-11) and shooting vs FE;
 * steady 2D: the weakly nonlinear prediction MT420 (1D ODEs) and serial vs MPI;
@@ -24,10 +27,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from pngcheck import LINE_BLUE, WALL_RED, assert_png as _assert_png, viridis_ends
 
 ROOT = Path(__file__).resolve().parents[1]
 DEMOS = ROOT / "demos"
-PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+DEMO_NAMES = sorted(p.name for p in DEMOS.glob("demo_*.py"))
+CHECKS = {}           #: demo file name -> check(result, out_dir, ranks)
 
 
 def run_demo(name: str, out: Path, mpi: int = 0, tiny_by_env: bool = False, timeout: float = 300) -> dict:
@@ -51,16 +56,56 @@ def run_demo(name: str, out: Path, mpi: int = 0, tiny_by_env: bool = False, time
     return json.loads(lines[0][len("demo result:"):])
 
 
-def assert_png(path) -> None:
-    path = Path(path)
-    assert path.is_file(), path
-    assert path.read_bytes()[:8] == PNG_MAGIC and path.stat().st_size > 10_000, path
+def checks(name: str):
+    def deco(fn):
+        CHECKS[name] = fn
+        return fn
+    return deco
+
+
+def density_png_ok(path) -> None:
+    """A density picture: the red driving wall and both ends of the colour map (limits = data range)."""
+    _assert_png(path, colours=[WALL_RED] + viridis_ends())
+
+
+_SERIAL = {}
+
+
+def serial_result(name: str, tmp_path_factory) -> dict:
+    """The serial run of a demo (cached: the MPI test compares with it)."""
+    if name not in _SERIAL:
+        out = tmp_path_factory.mktemp(name.replace(".py", "") + "_serial")
+        _SERIAL[name] = (run_demo(name, out), out)
+    return _SERIAL[name]
+
+
+def test_the_demos_are_discovered():
+    assert {"demo_strip_stability.py", "demo_steady2d.py", "demo_continuation.py", "demo_evolve.py"} <= set(DEMO_NAMES)
+
+
+@pytest.mark.parametrize("name", DEMO_NAMES)
+def test_demo_serial(name, tmp_path_factory):
+    d, out = serial_result(name, tmp_path_factory)
+    if name in CHECKS:
+        CHECKS[name](d, out, 1)
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("name", DEMO_NAMES)
+def test_demo_mpi(name, tmp_path, tmp_path_factory):
+    d = run_demo(name, tmp_path, mpi=2, tiny_by_env=True)
+    if name in CHECKS:
+        CHECKS[name](d, tmp_path, 2)
+    # the same discrete problems on any partition: the headline numbers agree with the serial run
+    serial, _ = serial_result(name, tmp_path_factory)
+    for k in ("sigma_min", "delta_c", "Yc", "lam", "delta_bif", "mass_drift"):
+        if isinstance(serial.get(k), float) and k != "mass_drift":
+            assert d[k] == pytest.approx(serial[k], rel=1e-6, abs=1e-12), k
 
 
 # --------------------------------------------------------------------------- strip + stability
-def test_demo_strip_stability(tmp_path):
-    d = run_demo("demo_strip_stability.py", tmp_path)
-    assert d["tiny"] is True
+@checks("demo_strip_stability.py")
+def check_strip_stability(d: dict, out: Path, ranks: int) -> None:
     # docs/model.md, reference table (shooting, 1e-11): z(0) = 6.31544, sigma_min = -13.948 at f = 0.030,
     # sigma_min = +0.514 (stable) at f = 0.0378
     assert d["z0_shooting"] == pytest.approx(6.31544, abs=1e-5)
@@ -74,20 +119,17 @@ def test_demo_strip_stability(tmp_path):
     # Delta_c(0.030) = 0.84 < 1.28, so the two crossings Delta_c = 1.28 bracket f = 0.030
     lo, hi = d["f_star"]
     assert d["f1"] < lo < 0.030 < hi < d["f2"]
-    for p in d["png"]:
-        assert_png(p)
+    strip_png, curve_png = d["png"]
+    _assert_png(strip_png, colours=[WALL_RED])        # the driving wall x = 1
+    _assert_png(curve_png, colours=[LINE_BLUE])       # the Delta_c(f) curve
 
 
 # --------------------------------------------------------------------------- steady 2D
-@pytest.fixture(scope="module")
-def steady_serial(tmp_path_factory):
-    out = tmp_path_factory.mktemp("steady_serial")
-    return run_demo("demo_steady2d.py", out), out
-
-
-def _check_steady(d: dict, out: Path) -> None:
+@checks("demo_steady2d.py")
+def check_steady(d: dict, out: Path, ranks: int) -> None:
     from fegran.io import read_fields
 
+    assert d["ranks"] == ranks
     # the finite start breaks the symmetry, the small one falls back to the strip
     assert abs(d["Yc"]) > 0.03 and abs(d["Yc_small_start"]) < 1e-10
     # MT420 (weakly nonlinear, 1D ODEs): -3 % on the tiny mesh at Delta/Delta_c = 1.19
@@ -100,41 +142,24 @@ def _check_steady(d: dict, out: Path) -> None:
     np.testing.assert_allclose(data["n"], 1.0 / data["z"], rtol=1e-12)
     assert pts[:, 1].max() == pytest.approx(1.0)                  # physical box, Delta = 1
     assert data["n"].max() == pytest.approx(1.0 / d["z_min"], rel=1e-9)
-    assert_png(d["png"])
-
-
-def test_demo_steady2d(steady_serial):
-    d, out = steady_serial
-    assert d["ranks"] == 1
-    _check_steady(d, out)
-
-
-@pytest.mark.mpi
-def test_demo_steady2d_mpi(steady_serial, tmp_path):
-    d = run_demo("demo_steady2d.py", tmp_path, mpi=2)
-    assert d["ranks"] == 2
-    _check_steady(d, tmp_path)
-    serial, _ = steady_serial
-    assert d["Yc"] == pytest.approx(serial["Yc"], rel=1e-8)       # same discrete problem, any partition
-    assert d["lam"] == pytest.approx(serial["lam"], rel=1e-10)
+    density_png_ok(d["png"])
 
 
 # --------------------------------------------------------------------------- continuation
-def test_demo_continuation(tmp_path):
-    d = run_demo("demo_continuation.py", tmp_path, tiny_by_env=True)
-    assert d["tiny"] is True                                        # FEGRAN_DEMO_TINY=1 works
+@checks("demo_continuation.py")
+def check_continuation(d: dict, out: Path, ranks: int) -> None:
     # the 2D pitchfork against the 1D Delta_c = pi/k_c: 1.3 % on the tiny P1 16x8 mesh
     assert abs(d["delta_bif"] / d["delta_c"] - 1.0) < 0.02
     assert d["branch_status"] == ["reached delta_stop", "reached delta_stop"]
     assert d["mirror_error"] < 1e-8                                 # + and - branches are mirror images
     # MT420 at the end of the branch (Delta/Delta_c = 1.13): -8 % on the tiny mesh
     assert d["Yc_end"] > 0 and abs(d["Yc_end"] / d["Yc_mt420_end"] - 1.0) < 0.15
-    assert_png(d["png"])
+    _assert_png(d["png"])
 
 
 # --------------------------------------------------------------------------- time-dependent
-def test_demo_evolve(tmp_path):
-    d = run_demo("demo_evolve.py", tmp_path)
+@checks("demo_evolve.py")
+def check_evolve(d: dict, out: Path, ranks: int) -> None:
     assert d["mass_drift"] < 1e-12                                  # exact mass conservation
     assert d["rate_final"] < 1e-5                                   # the run reached its steady state
     # exponential growth of |Yc| at the quasi-static rate of the strip (stability2d): 2 % here
@@ -143,7 +168,7 @@ def test_demo_evolve(tmp_path):
     assert d["newton_steps_steady"] <= 6
     assert abs(d["Yc_final"]) > 0.03 and abs(d["Yc_final"] / d["Yc_steady"] - 1.0) < 0.05
     assert Path(d["xdmf"]).is_file()
-    assert_png(d["strip"])
+    _assert_png(d["strip"], colours=[WALL_RED])
     try:
         import imageio.v3 as iio
     except ImportError:

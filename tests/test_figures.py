@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+from pngcheck import WALL_RED, assert_png, viridis_ends
 
 
 def _box_grid(delta: float, n: int = 20):
@@ -62,7 +62,8 @@ def test_density_png_from_problem_and_from_xdmf(tmp_path):
     xdmf = write_state(tmp_path / "s.xdmf", p)
     for src, name in ((p, "a.png"), (xdmf, "b.png")):
         out = density_png(src, tmp_path / name, "L = 12500, f = 0.03, Delta = 1.5: strip state")
-        assert out.read_bytes()[:8] == PNG_MAGIC and out.stat().st_size > 10_000
+        # the picture shows the driving wall and the whole density range (colour limits = data range)
+        assert_png(out, colours=[WALL_RED] + viridis_ends())
     assert not list(tmp_path.glob(".*tmp*"))                # no temporary files left behind
 
 
@@ -78,7 +79,7 @@ def test_density_animation_png_strip_without_movie(tmp_path):
                           caption="test strip")
     assert r["movie"] is None and r["format"] == "png" and r["frames"] == 4
     assert r["clim"] == pytest.approx([0.1, 0.6 * 1.6])     # the range over all frames
-    assert (tmp_path / "anim_strip.png").read_bytes()[:8] == PNG_MAGIC
+    assert_png(tmp_path / "anim_strip.png", colours=[WALL_RED] + viridis_ends())
 
 
 def test_curve_figures_are_written(tmp_path):
@@ -92,6 +93,5 @@ def test_curve_figures_are_written(tmp_path):
     b = plot_bifurcation_curve(0.84, 0.124, tmp_path / "bif.png", delta=[0.9, 1.0], yc=[0.03, -0.05],
                                series=[([0.86, 0.95], [0.02, 0.04], "branch", [True, False])],
                                delta_bif=0.85, L=12500.0, f=0.03, crs="grossman")
-    for png in (a, b):
-        with open(png, "rb") as fh:
-            assert fh.read(8) == PNG_MAGIC
+    assert_png(a, colours=[(0.0, 0.0, 1.0), WALL_RED])       # the B(f) line (blue) and its zeros (red dots)
+    assert_png(b)

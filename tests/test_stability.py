@@ -7,6 +7,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from fegran.constitutive import get_crs
+from pngcheck import LINE_BLUE, assert_png
 from fegran.figures import marginal_curve_png
 from fegran.errors import ConvergenceError, ParameterError
 from fegran.stability import (delta_c_crossings, instability_interval, marginal_curve, robin_beta, sigma_min,
@@ -28,7 +29,9 @@ def test_reference_table(f, sigma, delta_c):
     else:
         assert r.unstable
         assert r.delta_c == pytest.approx(delta_c, rel=1e-3)
-        assert r.kc == pytest.approx(math.sqrt(-r.sigma_min), rel=1e-14)
+        # k_c against the independent Pruefer shooting (not its definition sqrt(-sigma_min))
+        assert r.kc == pytest.approx(math.sqrt(-sigma_min(L_PAPER, f, get_crs("grossman"), method="shooting")),
+                                     rel=1e-7)
 
 
 @pytest.mark.parametrize("name,f", [("grossman", 0.034), ("grossman", 0.0378), ("jr", 0.05)])
@@ -150,7 +153,7 @@ def test_marginal_curve_and_png(tmp_path):
         assert dc == pytest.approx(solve_stability(L_PAPER, f, crs).delta_c, rel=1e-12)
     png = marginal_curve_png(mc, tmp_path / "mc.png")
     assert png.exists() and png.stat().st_size > 10_000
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert_png(png, colours=[LINE_BLUE])                    # the Delta_c(f) curve is drawn
 
 
 def test_bordered_newton_converges_where_the_z_block_is_singular():

@@ -53,18 +53,25 @@ def test_chebyshev_route_converges():
     assert d[2] < 1e-8 * abs(Cs[-1])
 
 
-def test_mass_coefficients_of_F260():
-    """(1/z)_Psi = -1/(Z^2 F) and (1/z)_PsiPsi/2 = 1/(Z^3 F^2) + F_Psi/(2 Z^2 F^2), against differences in psi."""
-    for z in (3.0, 14.0, 120.0):
-        p = float(GROSS.psi(z))
-        h = 1e-3 * p
-        g = lambda q: 1.0 / float(GROSS.z_of_psi(q))
-        d1 = (g(p + h) - g(p - h)) / (2 * h)
-        d2 = (g(p + h) - 2 * g(p) + g(p - h)) / h**2
-        F = float(GROSS.F(z))
-        Fp = float(GROSS.psi_derivatives(z)["F_psi1"])
-        assert abs(d1 + 1.0 / (z * z * F)) < 1e-6 * abs(d1)
-        assert abs(0.5 * d2 - (1 / (z**3 * F * F) + Fp / (2 * z * z * F * F))) < 1e-4 * abs(0.5 * d2)
+def test_mass_integral_f1_is_the_mass_derivative(routes):
+    """f_1 of (MT420) is minus twice the first-order change of the mass (F60) along Y, by differences.
+
+    ``∫_0^1 dx/z(Psi + eps Y)`` is evaluated by quadrature on the shooting strip
+    state and the FE eigenfunction (``fegran.stability``), with no WNL code: its
+    derivative in eps must be ``-f_1/2`` (F260 at first order).
+    """
+    from scipy.integrate import quad
+
+    from fegran.stability import solve_stability
+
+    a, _ = routes[0.030]
+    st = shoot(L, 0.030, GROSS)
+    Y = solve_stability(L, 0.030, GROSS, state=st, cells=400).Y_at
+    mass = lambda e: quad(lambda x: 1.0 / float(GROSS.z_of_psi(float(GROSS.psi(st.Z_at(x))) + e * float(Y(x)))),  # noqa: E731
+                          0.0, 1.0, epsabs=1e-13, epsrel=1e-12, limit=200, points=[1e-3, 1e-2, 0.1])[0]
+    h = 1e-3 * float(GROSS.psi(st.z0))
+    d1 = (mass(h) - mass(-h)) / (2 * h)
+    assert d1 == pytest.approx(-0.5 * a.f1_integral, rel=1e-5)
 
 
 def test_chebyshev_weights_and_derivatives():
@@ -177,8 +184,10 @@ def test_cli_wnl_json(fegran_cmd):
         assert k in d
     assert d["bifurcation"] in ("supercritical", "subcritical")
     assert (d["B"] > 0) == (d["bifurcation"] == "supercritical")
-    assert abs(d["yc_coefficient"] - 2 / (math.pi**2 * math.sqrt(d["B"]))) < 1e-12
-    assert abs(d["delta_c"] - math.pi / d["kc"]) < 1e-12
+    # the CLI's route (b) against route (a) through the Python API, and Delta_c against docs/model.md's table
+    a = wnl_coefficients(L, 0.03, GROSS, "ivp")
+    assert d["yc_coefficient"] == pytest.approx(a.yc_coefficient, rel=1e-7)
+    assert d["delta_c"] == pytest.approx(0.8412, rel=2e-4)
 
 
 def test_cli_wnl_subcritical_null_and_stable_exit(fegran_cmd):
