@@ -346,10 +346,16 @@ def sigma_with_noise(L: float, f: float, crs: Optional[CRSet] = None, method: st
     f = check_f(L, f, crs)
     if method == "fe":
         r = solve_stability(L, f, crs, state=state, nev=1, **opts)
-        return r.sigma_min, r.sigma_noise
-    if method == "chebyshev":
-        return _sigma_chebyshev(L, f, crs, **opts)
-    return _sigma_shooting(L, f, crs, state=state, **opts)
+        sigma, noise = r.sigma_min, r.sigma_noise
+    elif method == "chebyshev":
+        if state is not None:
+            raise TypeError("method 'chebyshev' computes its own strip state (state must be None)")
+        sigma, noise = _sigma_chebyshev(L, f, crs, **opts)
+    else:
+        sigma, noise = _sigma_shooting(L, f, crs, state=state, **opts)
+    if not math.isfinite(sigma):
+        raise ConvergenceError(f"sigma_min by {method} is not finite at L = {L:g}, f = {f:g} ({crs.name})")
+    return sigma, noise
 
 
 def sigma_min(L: float, f: float, crs: Optional[CRSet] = None, method: str = "fe",
