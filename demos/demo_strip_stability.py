@@ -76,22 +76,19 @@ import os
 import time
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from mpi4py import MPI
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from mpi4py import MPI  # noqa: E402
+import dolfinx.fem
 
-import dolfinx.fem  # noqa: E402
-
-from fegran._dolfinx_compat import import_pyvista  # noqa: E402
-from fegran.constitutive import get_crs  # noqa: E402
-from fegran.figures import crs_label, marginal_curve_png  # noqa: E402
-from fegran.io import write_vtk_functions  # noqa: E402
-from fegran.stability import delta_c_crossings, instability_interval, marginal_curve, solve_stability  # noqa: E402
-from fegran.strip import shoot  # noqa: E402
-from fegran.strip_fe import errors_against, solve_strip_fe  # noqa: E402
+from fegran._dolfinx_compat import import_pyvista
+from fegran.atomic import save_figure
+from fegran.constitutive import get_crs
+from fegran.figures import crs_label, marginal_curve_png, new_figure
+from fegran.io import write_vtk_functions
+from fegran.stability import delta_c_crossings, instability_interval, marginal_curve, solve_stability
+from fegran.strip import shoot
+from fegran.strip_fe import errors_against, solve_strip_fe
 
 rank0 = MPI.COMM_WORLD.rank == 0
 
@@ -105,7 +102,7 @@ def say(*a):
 # -
 
 # Settings: the paper's $\mathcal{L}$, one point inside the instability
-# interval ($f = 0.030$, where model.md tabulates $\sigma_{\min} = -13.948$)
+# interval ($f = 0.030$, where docs/model.md tabulates $\sigma_{\min} = -13.948$)
 # and the paper's showcase $f = 0.0378$.
 
 # +
@@ -157,7 +154,7 @@ say(f"marginal stability at f = {f:g}: sigma_min = {st.sigma_min:.6g}, k_c = {st
 st_paper = solve_stability(L, f_paper, crs, cells=cells)
 say(f"at the paper's f = {f_paper:g}: sigma_min = {st_paper.sigma_min:+.4g} -> "
       + (f"Delta_c = {st_paper.delta_c:.4g}" if st_paper.unstable else
-         "the strip is linearly stable (the paper reports Delta_c ~ 1.28: the known fidelity gap, model.md)"))
+         "the strip is linearly stable (the paper reports Delta_c ~ 1.28: the known fidelity gap, docs/model.md)"))
 # -
 
 # ### The fields as VTK
@@ -197,7 +194,7 @@ if rank0:
                 "max_n_error": float(np.max(np.abs(nv - 1.0 / strip.Z_at(xv))))}
     say(f"read back {vtk_strip.name} with pyvista.read: {grid.n_points} nodes, arrays {vtk_read['arrays']}; "
         f"max |n_h - 1/Z_shooting| at the nodes = {vtk_read['max_n_error']:.1e}")
-    fig, ax = plt.subplots(figsize=(6.0, 3.8))
+    fig, ax = new_figure(figsize=(6.0, 3.8))      # a matplotlib Figure on its own Agg canvas (no pyplot)
     ax.semilogy(x, 1.0 / strip.Z_at(x), "k-", lw=1.5, label="shooting")
     ax.semilogy(xv, nv, "o", ms=2.5, mfc="none", color="C0", label=f"FE, P2, {cells} cells (nodes, {vtk_strip.name})")
     ax.axvline(1.0, color="red", lw=3)
@@ -215,9 +212,7 @@ if rank0:
                  rf"$\Delta_c = \pi/k_c$ = {st.delta_c:.4g}; scaled, dimensionless units", fontsize=9)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    out.mkdir(parents=True, exist_ok=True)
-    fig.savefig(png_strip, dpi=130)
-    plt.close(fig)
+    save_figure(fig, png_strip, dpi=130)          # atomic: written under a temporary name, then renamed
 # -
 
 # ### The marginal curve

@@ -77,6 +77,8 @@ import dolfinx.fem
 import dolfinx.fem.petsc
 import ufl
 
+from .clusters import PROMINENCE, column_density, count_clusters
+from .constitutive import CLOSE_PACKED_TOL
 from .errors import ConvergenceError, ParameterError
 from .solver import BorderScalar, BorderedSystem, SteadySolver, amplitude_scalar
 from .stability2d import LinearStability, Spectrum
@@ -127,8 +129,8 @@ class BranchPoint:
     dDelta_ds: float                #: tangent component; its sign change marks a fold
     snes_iterations: int
     mode: str                       #: "natural", "amplitude" or "arclength"
-    clusters: int = 0               #: density peaks along the wall x = 0 (0: laterally uniform, the strip)
-    y_peak: float = float("nan")    #: y (from the bottom wall) of the densest point on x = 0
+    clusters: int = 0               #: number of clusters (:mod:`fegran.clusters`; 1 for the strip)
+    y_peak: float = float("nan")    #: y (from the bottom wall) of the highest cluster (NaN: the strip)
     fold: bool = False
     stable: Optional[bool] = None   #: quasi-static growth rates all decaying (stability2d)
     n_unstable: Optional[int] = None
@@ -193,37 +195,23 @@ class ContinuationResult:
         return pts
 
 
-def wall_clusters(problem, prominence: float = 0.1) -> Tuple[int, float]:
-    """Number of density peaks of ``n = 1/z`` along the cluster wall x = 0 and y of the highest one.
-
-    Peaks count when their prominence exceeds ``prominence`` times the
-    density contrast along the wall; the zero-flux walls y = 0, Delta act as
-    mirrors (a peak *at* a corner counts).  A laterally uniform profile
-    (contrast below 1e-9 relative: the strip) has no peak.  Collective.
+def wall_clusters(problem, prominence: float = PROMINENCE) -> Tuple[int, float]:
+    """Clusters of the state (:mod:`fegran.clusters`: maxima of the column density ``rho = ∫ n dx``) and
+    the y (from the bottom wall) where ``rho`` is largest: the highest cluster, or, on a weakly broken
+    strip, the wall it leans to (NaN for the laterally uniform strip).  Collective.
     """
-    from scipy.signal import find_peaks
-
     V = problem.V
     n_own = V.dofmap.index_map.size_local
     xy = V.tabulate_dof_coordinates()[:n_own, :2]
-    on = np.abs(xy[:, 0]) < 1e-12
-    eta = np.concatenate(problem.comm.allgather(xy[on, 1]))
-    dens = np.concatenate(problem.comm.allgather(1.0 / problem.z.x.array[:n_own][on]))
-    order = np.argsort(eta)
-    eta, dens = eta[order], dens[order]
-    contrast = float(dens.max() - dens.min())
-    if contrast <= 1e-9 * float(dens.max()):
-        return 0, float("nan")
-    # mirror images across y = 0 and y = Delta, so that a peak at a corner has its full prominence;
-    # only the peaks of the middle copy are counted
-    k = dens.size
-    padded = np.concatenate([dens[:0:-1], dens, dens[-2::-1]])
-    peaks, _ = find_peaks(padded, prominence=prominence * contrast)
-    peaks = peaks[(peaks >= k - 1) & (peaks < 2 * k - 1)] - (k - 1)
-    if peaks.size == 0:
-        return 0, float("nan")
-    top = peaks[np.argmax(dens[peaks])]
-    return int(peaks.size), float(eta[top] * problem.delta)
+    gather = lambda a: np.concatenate(problem.comm.allgather(a))  # noqa: E731
+    x, eta, dens = gather(xy[:, 0]), gather(xy[:, 1]), gather(1.0 / problem.z.x.array[:n_own])
+    y, rho = column_density(x, eta * problem.delta, dens)
+    count, peaks = count_clusters(rho, prominence)
+    if peaks.size:
+        return count, float(y[peaks[np.argmax(rho[peaks])]])
+    if float(rho.max() - rho.min()) <= 1e-9 * float(rho.max()):     # laterally uniform: the strip
+        return count, float("nan")
+    return count, float(y[np.argmax(rho)])
 
 
 # --------------------------------------------------------------------------- the extra equations
@@ -349,6 +337,16 @@ class DeltaContinuation:
         ``|Yc|``; the targets are ``yc_first * 2^j``.
     """
 
+    # arclength step control (factors of the step ds; cos: W-cosine between successive tangents)
+    #: grow by this after an easy step (few Newton iterations, tangent turned less than COS_STRAIGHT)
+    DS_FACTOR_GROW = 1.6
+    #: shrink by this after a hard step (many iterations, or tangent turned more than COS_TURNING)
+    DS_FACTOR_SHRINK = 0.6
+    #: retry with this factor after a failed Newton solve
+    DS_FACTOR_FAILED = 0.5
+    COS_STRAIGHT = 0.99
+    COS_TURNING = 0.9
+
     def __init__(self, problem, preset: str = "lu", options: Optional[Dict[str, object]] = None,
                  ds: float = 0.05, ds_min: float = 1e-5, ds_max: float = 0.5, max_delta_step: float = 0.1,
                  target_iterations: int = 4, max_steps: int = 500, stability: Optional[str] = "quasistatic",
@@ -425,7 +423,7 @@ class DeltaContinuation:
         sysm.state_to_vec(sysm.x)
         sysm.jacobian(None, sysm.x, sysm.A, sysm.A)
         K = sysm.A.copy()
-        active = np.flatnonzero(self.problem.z.x.array[: self.n] <= 1.0 + 1e-10)
+        active = np.flatnonzero(self.problem.z.x.array[: self.n] <= 1.0 + CLOSE_PACKED_TOL)
         rhs = sysm.x.duplicate()
         rhs.set(0.0)
         k_delta = [s.name for s in sysm.scalars].index("delta")         # the (A1) row
@@ -494,7 +492,7 @@ class DeltaContinuation:
             except ConvergenceError as e:
                 log.info("%s: arclength step %.3g failed (%s); halving", branch.name, step, str(e)[:60])
                 self.set_state(x)
-                ds = 0.5 * step
+                ds = self.DS_FACTOR_FAILED * step
                 if ds < self.ds_min:
                     branch.status = "step-size underflow"
                     break
@@ -531,10 +529,10 @@ class DeltaContinuation:
                 break
             # step control: Newton iterations and the turning of the tangent
             cos = arc.dot(t, t_new)
-            if its <= max(1, self.target_iterations - 2) and cos > 0.99:
-                ds = min(1.6 * step, self.ds_max)
-            elif its > self.target_iterations + 1 or cos < 0.9:
-                ds = max(0.6 * step, self.ds_min)
+            if its <= max(1, self.target_iterations - 2) and cos > self.COS_STRAIGHT:
+                ds = min(self.DS_FACTOR_GROW * step, self.ds_max)
+            elif its > self.target_iterations + 1 or cos < self.COS_TURNING:
+                ds = max(self.DS_FACTOR_SHRINK * step, self.ds_min)
             else:
                 ds = step
             x, t = x_new, t_new

@@ -3,7 +3,7 @@ r"""The 2D steady problem (F20)-(F60) as one declarative object.
 The physical box is :math:`[0,1]\times[0,\Delta]`; x = 0 is the elastic wall
 where the cluster sits, x = 1 the driving wall.  Unknowns are the inverse
 density ``z = n_c/n`` and one global scalar, the multiplier ``lam`` of the
-wall condition (F40) (design/model.md): integrating (energy2)
+wall condition (F40) (docs/model.md): integrating (energy2)
 over the box shows that any solution satisfies the definition of ``lam`` in
 (F40), so ``lam`` is a free unknown and its equation is the mass constraint
 (F60).  With a test function ``v``
@@ -48,7 +48,7 @@ import dolfinx.fem
 import dolfinx.mesh
 
 from ._dolfinx_compat import function_space, real_function_space
-from .constitutive import CRSet, get_crs
+from .constitutive import CLOSE_PACKED_TOL, CRSet, get_crs
 from .errors import ParameterError, require_positive
 from .mesh import graded_box
 from .stability import solve_stability
@@ -244,7 +244,7 @@ class SteadyProblem:
             "t_wall": self.crs.ufl(zc)[0] * D * ds(DRIVING_WALL),
             "wall_len": D * ds(DRIVING_WALL),
         }
-        self._cp_tol = dolfinx.fem.Constant(self.mesh, 1e-6)
+        self._cp_tol = dolfinx.fem.Constant(self.mesh, CLOSE_PACKED_TOL)
         self._func_ufl["close_packed_area"] = ufl.conditional(ufl.le(z, 1.0 + self._cp_tol), 1.0, 0.0) * D * dx
 
         # Compiled forms (JIT once; Constants change without recompiling).
@@ -415,7 +415,7 @@ class SteadyProblem:
         hi = float(a.max()) if a.size else -np.inf
         return self.comm.allreduce(lo, op=MPI.MIN), self.comm.allreduce(hi, op=MPI.MAX)
 
-    def close_packed_dofs(self, tol: float = 1e-6) -> int:
+    def close_packed_dofs(self, tol: float = CLOSE_PACKED_TOL) -> int:
         """Number of z dofs at close packing (``z <= 1 + tol``): where the bound z >= 1 is active.
 
         Nonzero with zero :meth:`close_packed_area` means the cluster *touches*
@@ -424,7 +424,7 @@ class SteadyProblem:
         n = self.V.dofmap.index_map.size_local * self.V.dofmap.index_map_bs
         return int(self.comm.allreduce(int(np.sum(self.z.x.array[:n] <= 1.0 + tol)), op=MPI.SUM))
 
-    def close_packed_area(self, tol: float = 1e-6) -> float:
+    def close_packed_area(self, tol: float = CLOSE_PACKED_TOL) -> float:
         """Physical area (units L_x^2) where ``z <= 1 + tol``: the dead core of close packing."""
         self._cp_tol.value = float(tol)
         return self._integral("close_packed_area")
@@ -458,7 +458,7 @@ class SteadyProblem:
         """Derived output fields as functions of the nodal z values (used by :mod:`fegran.io`).
 
         ``n = 1/z`` (density in units of n_c), ``T = t(z)/<t>_wall`` (the
-        temperature at constant pressure, ``T ∝ t(z)`` (design/model.md), scaled to 1 on
+        temperature at constant pressure, ``T ∝ t(z)`` (docs/model.md), scaled to 1 on
         average over the driving wall) and ``psi = int_1^z F`` (F20).
         """
         crs = self.crs

@@ -8,7 +8,7 @@ so a second call reuses completed stages and an interrupted run resumes
 where it stopped.  At the end ``report.json`` (every number) and
 ``report.md`` (the table "paper vs fegran" with the figures) are written.
 
-The paper's parameters are ``L = 1.25e4``, ``f = 0.0378``; model.md's known
+The paper's parameters are ``L = 1.25e4``, ``f = 0.0378``; docs/model.md's known
 gap (the strip state is linearly *stable* there with the Grossman CRs as
 reconstructed) means the ratio experiments are also run at the matched
 ``f*`` where fegran's own ``Delta_c(f*) = 1.28`` and the bifurcation is
@@ -284,7 +284,7 @@ def _evolve_run(ctx: Context, case: dict, delta: float, nx: int, t_end: float, s
     """One time-dependent run from the strip density plus seeded noise (the paper's initial state)."""
     from .constitutive import get_crs
     from .evolve import EvolveConfig, Evolution, Runner
-    from .figures_evolve import density_png as snapshot_png
+    from .figures_evolve import snapshot_title
     from .figures_fields import density_png
 
     crs = get_crs(case["crs"])
@@ -294,8 +294,8 @@ def _evolve_run(ctx: Context, case: dict, delta: float, nx: int, t_end: float, s
     run_dir = ctx.out / "evolve" / f"{case['key']}_{tag}"
 
     def on_snapshot(runner, rec):
-        return snapshot_png(runner.evo, run_dir / "png" / f"density_{rec['index']:04d}.png", rec["t"],
-                            Yc=rec["Yc"], n_clusters=rec["n_clusters"])
+        return density_png(runner.evo, run_dir / "png" / f"density_{rec['index']:04d}.png",
+                           snapshot_title(runner.evo, rec["t"], Yc=rec["Yc"], n_clusters=rec["n_clusters"]))
 
     runner = Runner(evo, out=run_dir, checkpoint_every=50, snapshot_every=snapshot_every, progress=False,
                     on_snapshot=on_snapshot if snapshot_every else None)
@@ -467,7 +467,7 @@ def write_report(ctx: Context) -> Path:
                   "Near threshold each discretisation's own Delta_c decides (exponential slowdown: a run that "
                   "is not yet steady is marked).", ""]
     lines += ["", "## The known fidelity gap", "",
-              "With the Grossman constitutive relations as reconstructed in `model.md`, the strip state at the "
+              "With the Grossman constitutive relations as reconstructed in `docs/model.md`, the strip state at the "
               "paper's showcase point is linearly stable (f = 0.0378 lies above the upper end f2 of the "
               "instability interval), whereas the paper reports Delta_c ≈ 1.28 there. No constant is tuned "
               "to close this gap; the experiments that need the paper's ratio Delta/Delta_c are repeated at "

@@ -32,7 +32,7 @@ on the mass matrix).  They differ in what a nonzero ``sigma`` means.
     for the 1D/2D comparison and for locating crossings, not for stability.
 
 ``metric="quasistatic"`` (default) -- growth rates of the friction-dominated model
-    The time-dependent model of ``model.md`` (the one :mod:`fegran.evolve`
+    The time-dependent model of ``docs/model.md`` (the one :mod:`fegran.evolve`
     integrates) in the limit of fast pressure equilibration, ``D -> inf``:
     the pressure is uniform, ``p = P(t)``, ``T = P t(z)``, the velocity is a
     potential flow ``v = z grad(phi)`` (``phi = -D delta p``), and
@@ -103,6 +103,7 @@ from slepc4py import SLEPc
 import dolfinx.fem
 import dolfinx.fem.petsc
 
+from .constitutive import CLOSE_PACKED_TOL
 from .errors import ConvergenceError, ParameterError
 
 log = logging.getLogger("fegran")
@@ -316,7 +317,7 @@ class LinearStability:
     """
 
     def __init__(self, problem, metric: str = "quasistatic", nev: int = 6, tol: float = 1e-10,
-                 target: float = -1e-3, active_tol: float = 1e-8, max_it: int = 400):
+                 target: float = -1e-3, active_tol: float = CLOSE_PACKED_TOL, max_it: int = 400):
         if metric not in METRICS:
             raise ParameterError("metric", metric, f"one of {METRICS}")
         if nev < 1:
