@@ -80,7 +80,7 @@ import ufl
 from .clusters import PROMINENCE, column_density, count_clusters
 from .constitutive import CLOSE_PACKED_TOL
 from .errors import ConvergenceError, ParameterError
-from .solver import BorderScalar, BorderedSystem, SteadySolver, amplitude_scalar
+from .solver import BorderScalar, BorderedSystem, SteadySolver, amplitude_scalar, attach_border_pc
 from .stability2d import LinearStability, Spectrum
 
 log = logging.getLogger("fegran")
@@ -400,8 +400,8 @@ class DeltaContinuation:
         self.arclength = SteadySolver(self.problem, self.preset, self.options,
                                       extra_scalars=[self.arc.scalar()])
         ksp = PETSc.KSP().create(self.comm)
-        ksp.setOptionsPrefix(self.arclength.prefix)
-        ksp.setFromOptions()
+        self.arclength.petsc.configure(ksp)         # the arclength solver's linear solver, same options
+        attach_border_pc(ksp, self.arclength)
         self._ksp = ksp
 
     # -- solves ---------------------------------------------------------------------
@@ -433,7 +433,8 @@ class DeltaContinuation:
         K.zeroRowsColumns((sysm.z_global[active]).astype(PETSc.IntType), diag=1.0)
         y = rhs.duplicate()
         self._ksp.setOperators(K)
-        self._ksp.solve(rhs, y)
+        with self.arclength.petsc.active():
+            self._ksp.solve(rhs, y)
         if self._ksp.getConvergedReason() < 0:
             raise ConvergenceError(f"tangent solve failed ({self._ksp.getConvergedReason()})")
         a = y.array_r

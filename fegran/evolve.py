@@ -150,7 +150,8 @@ from .clusters import PROMINENCE, count_clusters
 from .constitutive import CRSet, get_crs
 from .errors import ConvergenceError, ParameterError, require_positive
 from .jsonutil import dumps, write_text_atomic
-from .mesh import graded_box
+from .mesh import DRIVING_WALL, driving_wall_tags, graded_box
+from .petsc_options import Options
 from .strip import StripState, check_f, shoot
 
 log = logging.getLogger("fegran.evolve")
@@ -399,7 +400,7 @@ class Evolution:
         # p^{3/2} or grad-p work from the gas side would swamp the core node's tiny E
         GE = ufl.inner(D * (c["T"] + z * p) * gpt + J, ufl.grad(w)) * self.dx \
             + (D * z * ufl.inner(gpt, c["grad_p"]) + L * c["loss"]) * w * self.dxL \
-            - ufl.sqrt(p) * c["H"] * w * self.ds(1)
+            - ufl.sqrt(p) * c["H"] * w * self.ds(DRIVING_WALL)
         return Gn + GE
 
     def _build_forms(self):
@@ -408,11 +409,7 @@ class Evolution:
         self.dx = ufl.Measure("dx", domain=msh, metadata=md)
         # vertex rule: mass lumping of the time derivatives (exact for the P1 mass)
         self.dxL = ufl.Measure("dx", domain=msh, metadata={"quadrature_rule": "vertex", "quadrature_degree": 1})
-        fdim = msh.topology.dim - 1
-        facets = dolfinx.mesh.locate_entities_boundary(msh, fdim, lambda x: np.isclose(x[0], 1.0))
-        facets = np.sort(facets).astype(np.int32)
-        tags = dolfinx.mesh.meshtags(msh, fdim, facets, np.full(facets.size, 1, dtype=np.int32))
-        self.ds = ufl.Measure("ds", domain=msh, subdomain_data=tags, metadata=md)
+        self.ds = ufl.Measure("ds", domain=msh, subdomain_data=driving_wall_tags(msh), metadata=md)
 
         sc = PETSc.ScalarType
         self.dt = dolfinx.fem.Constant(msh, sc(cfg.dt0))
@@ -445,18 +442,13 @@ class Evolution:
         snes = PETSc.SNES().create(self.comm)
         snes.setFunction(self._problem.F, self._b)
         snes.setJacobian(self._problem.J, self._A)
-        # Plain PETSc options under a private prefix (style of the dolfinx demos); the
-        # line search is "basic" because the step length is set by the safeguard below.
-        prefix = f"fegran_evolve_{id(self)}_"
-        snes.setOptionsPrefix(prefix)
-        opts = PETSc.Options()
+        # fegran's one options convention (fegran.petsc_options) under the prefix fegran_evolve_;
+        # the line search is "basic" because the step length is set by the safeguard below.
         lu = "mumps" if PETSc.Sys.hasExternalPackage("mumps") else "petsc"
-        for k, v in {"snes_type": "newtonls", "snes_linesearch_type": "basic", "ksp_type": "preonly",
-                     "pc_type": "lu", "pc_factor_mat_solver_type": lu}.items():
-            opts[prefix + k] = v
-        snes.setFromOptions()
-        for k in ("snes_type", "snes_linesearch_type", "ksp_type", "pc_type", "pc_factor_mat_solver_type"):
-            del opts[prefix + k]
+        self.petsc = Options("fegran_evolve_", {"snes_type": "newtonls", "snes_linesearch_type": "basic",
+                                                "ksp_type": "preonly", "pc_type": "lu",
+                                                "pc_factor_mat_solver_type": lu})
+        self.petsc.configure(snes)
         snes.setTolerances(max_it=cfg.newton_max_it)
         snes.setConvergenceTest(self._converged)
         snes.setLineSearchPreCheck(self._precheck)
@@ -657,7 +649,8 @@ class Evolution:
         sc.destroy()
         vec = compat.petsc_vec(self.u)
         try:
-            self.snes.solve(None, vec)
+            with self.petsc.active():
+                self.snes.solve(None, vec)
         except PETSc.Error:                               # e.g. a LU failure on a bad iterate
             reason, its = SNES_RAISED, self.snes.getIterationNumber()
         else:

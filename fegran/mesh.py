@@ -46,3 +46,22 @@ def graded_box(nx: int, ny: int, beta: float = 3.0, height: float = 1.0, comm=MP
     x = msh.geometry.x
     x[:, 0] = grade(x[:, 0], beta)
     return msh
+
+
+#: Facet tag of the driving wall x = 1 (the only wall with a non-natural condition, F40).
+DRIVING_WALL = 1
+
+
+def driving_wall_tags(mesh) -> dolfinx.mesh.MeshTags:
+    """Facet tags of the mesh boundary: the driving wall x = 1 tagged :data:`DRIVING_WALL` (1D and 2D)."""
+    fdim = mesh.topology.dim - 1
+    facets = dolfinx.mesh.locate_entities_boundary(mesh, fdim, lambda x: np.isclose(x[0], 1.0))
+    facets = np.sort(facets).astype(np.int32)
+    return dolfinx.mesh.meshtags(mesh, fdim, facets, np.full(facets.shape, DRIVING_WALL, dtype=np.int32))
+
+
+def physical_grad(u, delta):
+    """The physical gradient ``(d/dx, d/dy)`` on the reference square, ``y = Delta eta``."""
+    import ufl
+
+    return ufl.as_vector((u.dx(0), u.dx(1) / delta))

@@ -50,12 +50,9 @@ import dolfinx.mesh
 from ._dolfinx_compat import function_space, real_function_space
 from .constitutive import CLOSE_PACKED_TOL, CRSet, get_crs
 from .errors import ParameterError, require_positive
-from .mesh import graded_box
+from .mesh import DRIVING_WALL, driving_wall_tags, graded_box, physical_grad
 from .stability import solve_stability
 from .strip import StripState, check_f, shoot
-
-#: Facet tag of the driving wall x = 1 (the only wall with a non-natural condition, F40).
-DRIVING_WALL = 1
 
 
 @dataclass
@@ -178,11 +175,7 @@ class SteadyProblem:
                 raise ParameterError("mesh", f"bounding box {lo} - {hi}", "the reference square [0,1]^2")
         self.V = function_space(self.mesh, self.degree)
         self.z = dolfinx.fem.Function(self.V, name="z")
-        fdim = self.mesh.topology.dim - 1
-        facets = dolfinx.mesh.locate_entities_boundary(self.mesh, fdim, lambda x: np.isclose(x[0], 1.0))
-        facets = np.sort(facets).astype(np.int32)
-        self.facet_tags = dolfinx.mesh.meshtags(self.mesh, fdim, facets,
-                                                np.full(facets.shape, DRIVING_WALL, dtype=np.int32))
+        self.facet_tags = driving_wall_tags(self.mesh)
 
         # -- parameters and the scalar unknown (Constants: changing them never recompiles)
         mk = lambda v: dolfinx.fem.Constant(self.mesh, float(v))  # noqa: E731
@@ -212,8 +205,7 @@ class SteadyProblem:
         ds = ufl.Measure("ds", domain=self.mesh, subdomain_data=self.facet_tags, metadata=md)
 
         def grad(u):
-            """Physical gradient: y = Delta eta."""
-            return ufl.as_vector((u.dx(0), u.dx(1) / D))
+            return physical_grad(u, D)
 
         zc = ufl.max_value(z, 1.0 + self.z_guard)      # see the class docstring (z_guard)
         _, F, Q, H = self.crs.ufl(zc)

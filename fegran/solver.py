@@ -86,6 +86,7 @@ import dolfinx.fem.petsc
 from ._dolfinx_compat import (assemble_block_matrix, assemble_block_vector, block_matrix, block_vector,
                               sparsity_graph)
 from .errors import ConvergenceError, ParameterError
+from .petsc_options import Options
 from .io import write_state          # a leaf module (dolfinx/meshio only), used for the failure dump
 from .problem2d import diff_form
 
@@ -210,6 +211,20 @@ class BorderedAMG:
             a[self.local_s] = dmu[self.order]
 
 
+def attach_border_pc(ksp: PETSc.KSP, solver: "SteadySolver") -> None:
+    """Give a KSP whose PC type is ``python`` its :class:`BorderedAMG`, bound to ``solver``'s system.
+
+    ``-<prefix>pc_type python`` is the border preconditioner.  It is attached here rather
+    than named by ``-pc_python_type``: every KSPSetFromOptions (SNES-VI calls it on its
+    reduced systems) would make a new context from that name, without the solver.
+    """
+    pc = ksp.getPC()
+    if pc.getType() == "python":
+        if not isinstance(pc.getPythonContext(), BorderedAMG):
+            pc.setPythonContext(BorderedAMG())
+        pc.getPythonContext().solver = solver         # the scalars' indices and the VI inactive set
+
+
 def _krylov(amg: Dict[str, Optional[str]]) -> Dict[str, Optional[str]]:
     """GMRES on the bordered matrix, preconditioned by :class:`BorderedAMG` with the AMG ``amg``."""
     opts: Dict[str, Optional[str]] = {
@@ -242,32 +257,6 @@ SNES_DEFAULTS: Dict[str, Optional[str]] = {
     "snes_stol": "1e-14",
     "snes_max_it": "50",
 }
-
-# Options that fegran itself put into the database (prefixed key -> value), so that a
-# later solver can tell its own defaults from what the user set (the user's always win).
-_INSERTED: Dict[str, Optional[str]] = {}
-
-
-def _apply_options(prefix: str, options: Dict[str, Optional[str]]) -> Dict[str, Optional[str]]:
-    """Insert ``options`` under ``prefix`` where the user has not set the key; return the effective set."""
-    db = PETSc.Options()
-    # forget defaults that an earlier fegran solver inserted but this one does not want
-    for key in [k for k in _INSERTED if k.startswith(prefix)]:
-        if key[len(prefix):] not in options and db.hasName(key) and db.getString(key, None) == _INSERTED[key]:
-            db.delValue(key)
-            del _INSERTED[key]
-    effective = {}
-    for k, v in options.items():
-        key = prefix + k
-        user_set = db.hasName(key) and not (key in _INSERTED and db.getString(key, None) == _INSERTED[key])
-        if user_set:
-            effective[k] = db.getString(key, None)
-            continue
-        db.setValue(key, "" if v is None else str(v))
-        _INSERTED[key] = db.getString(key, None)
-        effective[k] = v
-    return effective
-
 
 def _reason_name(reason: int) -> str:
     for name in dir(PETSc.SNES.ConvergedReason):
@@ -632,22 +621,15 @@ class SteadySolver:
         opts = dict(SNES_DEFAULTS)
         opts.update(PRESETS[preset])
         opts.update({k: (None if v is None else str(v)) for k, v in (options or {}).items()})
-        self.options = _apply_options(prefix, opts)
+        self.petsc = Options(prefix, opts)         # fegran's defaults; the user's database entries win
+        self.options = self.petsc.effective
 
         comm = problem.comm
         snes = PETSc.SNES().create(comm)
-        snes.setOptionsPrefix(prefix)
         snes.setFunction(self.system.residual, self.system.F)
         snes.setJacobian(self.system.jacobian, self.system.A)
-        snes.setFromOptions()
-        pc = snes.getKSP().getPC()
-        if pc.getType() == "python":
-            # "-<prefix>pc_type python" is the border preconditioner; it is attached here, not
-            # named by -pc_python_type, because every KSPSetFromOptions (SNES-VI calls it on
-            # its reduced systems) would make a new context from that name, without the solver.
-            if not isinstance(pc.getPythonContext(), BorderedAMG):
-                pc.setPythonContext(BorderedAMG())
-            pc.getPythonContext().solver = self          # the scalars' indices and the VI inactive set
+        self.petsc.configure(snes)
+        attach_border_pc(snes.getKSP(), self)
         self.bounded = bounds and snes.getType().startswith("vi")
         if bounds and not self.bounded:
             log.warning("SNES type %s ignores the bound z >= 1 (use vinewtonrsls)", snes.getType())
@@ -684,7 +666,8 @@ class SteadySolver:
         sysm.state_to_vec(sysm.x)
         sysm.x.copy(self._last_good)
         t0 = time.perf_counter()
-        self.snes.solve(None, sysm.x)
+        with self.petsc.active():                  # MUMPS and the border AMG read options during the solve
+            self.snes.solve(None, sysm.x)
         seconds = time.perf_counter() - t0
         reason = self.snes.getConvergedReason()
         hist = [float(r) for r in self.snes.getConvergenceHistory()[0]]

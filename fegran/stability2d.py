@@ -105,9 +105,13 @@ import dolfinx.fem.petsc
 
 from .constitutive import CLOSE_PACKED_TOL
 from .errors import ConvergenceError, ParameterError
+from .mesh import physical_grad
+from .petsc_options import Options
 
 log = logging.getLogger("fegran")
 
+#: PETSc/SLEPc options prefix of the eigensolvers (``-fegran_stability_eps_nev`` ...).
+OPTIONS_PREFIX = "fegran_stability_"
 METRICS = ("quasistatic", "psi")
 
 
@@ -164,7 +168,7 @@ def physical_calculus(problem):
     D = problem.var["delta"]
 
     def grad(u):
-        return ufl.as_vector((u.dx(0), u.dx(1) / D))
+        return physical_grad(u, D)
 
     return grad, ufl.dx(domain=problem.mesh), D
 
@@ -326,6 +330,9 @@ class LinearStability:
         self.metric, self.nev, self.tol, self.target = metric, int(nev), float(tol), float(target)
         self.active_tol, self.max_it = float(active_tol), int(max_it)
         self.comm: MPI.Comm = problem.comm
+        # shift-and-invert with MUMPS LU: the pencil is bordered and indefinite (needs pivoting)
+        self.petsc = Options(OPTIONS_PREFIX, {"st_type": "sinvert", "st_ksp_type": "preonly", "st_pc_type": "lu",
+                                              "st_pc_factor_mat_solver_type": "mumps"})
         im = problem.V.dofmap.index_map
         self.n, self.N = im.size_local, im.size_global
         self._reflection: Optional[Reflection] = None
@@ -404,16 +411,8 @@ class LinearStability:
         eps.setDimensions(nev, max(2 * nev + 10, 24))
         eps.setTarget(target)
         eps.setWhichEigenpairs(SLEPc.EPS.Which.TARGET_MAGNITUDE)
-        st = eps.getST()
-        st.setType(SLEPc.ST.Type.SINVERT)
-        ksp = st.getKSP()
-        ksp.setType("preonly")
-        pc = ksp.getPC()
-        pc.setType("lu")
-        pc.setFactorSolverType("mumps")        # bordered, indefinite: needs pivoting
         eps.setTolerances(self.tol, self.max_it)
-        eps.setOptionsPrefix("fegran_stability_")
-        eps.setFromOptions()
+        self.petsc.configure(eps)
         return eps
 
     def solve(self, nev: Optional[int] = None, vectors: bool = False) -> Spectrum:
@@ -434,7 +433,8 @@ class LinearStability:
         target = self.target
         for _ in range(2):
             eps = self._eps(Ar, Br, target, nev)
-            eps.solve()
+            with self.petsc.active():
+                eps.solve()
             nconv = eps.getConverged()
             vr = Ar.createVecRight()
             full = A.createVecRight()

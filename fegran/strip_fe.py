@@ -45,12 +45,8 @@ import dolfinx.mesh
 from ._dolfinx_compat import eval_at_points, function_space, locate_dofs_geometrical
 from .constitutive import CRSet, get_crs
 from .errors import ConvergenceError, require_positive
-from .mesh import graded_interval
+from .mesh import DRIVING_WALL, driving_wall_tags, graded_interval
 from .strip import StripState, check_f, f_max, shoot
-
-#: x = 1 (the driving wall) in the facet tags of the 1D meshes
-DRIVING_WALL = 1
-
 
 @dataclass
 class FEStripState(StripState):
@@ -75,11 +71,7 @@ class FEStripState(StripState):
 
 def wall_measures(mesh, quadrature_degree: int):
     """``dx`` with a fixed quadrature degree and ``ds(DRIVING_WALL)`` at x = 1."""
-    fdim = mesh.topology.dim - 1
-    facets = np.sort(dolfinx.mesh.locate_entities_boundary(
-        mesh, fdim, lambda x: np.isclose(x[0], 1.0)))
-    tags = dolfinx.mesh.meshtags(mesh, fdim, facets.astype(np.int32),
-                                 np.full(facets.shape, DRIVING_WALL, dtype=np.int32))
+    tags = driving_wall_tags(mesh)
     dx = ufl.Measure("dx", domain=mesh, metadata={"quadrature_degree": quadrature_degree})
     ds = ufl.Measure("ds", domain=mesh, subdomain_data=tags)
     return dx, ds(DRIVING_WALL)

@@ -286,6 +286,18 @@ def test_krylov_amg_preset_and_user_options_agree_with_lu():
                 db.delValue(k)
 
 
+def test_fegran_leaves_no_default_in_the_options_database():
+    """fegran.petsc_options: defaults are in PETSc's database only while fegran configures or solves."""
+    before = {k: v for k, v in PETSc.Options().getAll().items() if k.startswith("fegran_")}
+    p, r = _solve(DELTA_BELOW, 16, preset="gmres-hypre")
+    s = SteadySolver(p)                                   # a second solver: LU, its own defaults
+    assert (s.ksp_type, s.pc_type) == ("preonly", "lu") and r.linear_iterations > r.iterations
+    s.solve()
+    after = {k: v for k, v in PETSc.Options().getAll().items() if k.startswith("fegran_")}
+    assert after == before
+    assert s.options["mat_mumps_icntl_7"] == "6" and s.options["snes_type"] == "vinewtonrsls"
+
+
 def test_nonconvergence_raises_and_saves_a_finite_iterate(tmp_path):
     p = SteadyProblem(L, F_AREA, DELTA_ABOVE, nx=16, ny=8)
     p.initial_guess(perturb=A_BROKEN)
