@@ -29,3 +29,7 @@ def require_positive(name: str, value: float) -> float:
     if not (value > 0.0) or value != value or value == float("inf"):
         raise ParameterError(name, value, "> 0 (finite)")
     return value
+
+
+class Interrupted(RuntimeError):
+    """The run was interrupted (SIGINT); the message says where its checkpoint is (exit code 130)."""

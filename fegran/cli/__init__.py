@@ -95,8 +95,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Optional[List[str]] = None) -> int:
-    from ..errors import ConvergenceError, ParameterError
-
     parser = build_parser()
     args = parser.parse_args(argv)
     # only fegran's own logger: ffcx/JIT chatter stays quiet unless --verbose
@@ -109,10 +107,10 @@ def main(argv: Optional[List[str]] = None) -> int:
     log.propagate = False
     # the JIT (ffcx/setuptools) logs compiler lines at INFO on the root logger: quiet unless --verbose
     logging.getLogger().setLevel(logging.DEBUG if verbose else logging.WARNING)
-    try:
-        return int(args.func(args) or 0)
-    except ParameterError as e:
-        parser.exit(2, f"fegran {args.command}: error: {e}\n")
-    except ConvergenceError as e:
-        sys.stderr.write(f"fegran {args.command}: not converged: {e}\n")
-        return 3
+    from ..guard import run_command
+
+    # every failure, on any rank, ends every rank with one exit code and one message (fegran.guard)
+    code = run_command(args.func, args, f"fegran {args.command}")
+    if code == 2:
+        raise SystemExit(2)         # as argparse does for bad input
+    return code
