@@ -112,11 +112,13 @@ def _staged_xdmf(path: Path, comm: MPI.Comm) -> Iterator[Path]:
     finally:
         ok = comm.allreduce(ok, op=MPI.LAND)
         if comm.rank == 0:
-            if ok:
-                h5 = path.with_suffix(".h5")
-                os.replace(tmpdir / h5.name, h5)          # data first ...
-                os.replace(tmpdir / path.name, path)      # ... then the file that points to it
-            shutil.rmtree(tmpdir, ignore_errors=True)
+            try:
+                if ok:
+                    h5 = path.with_suffix(".h5")
+                    os.replace(tmpdir / h5.name, h5)          # data first ...
+                    os.replace(tmpdir / path.name, path)      # ... then the file that points to it
+            finally:                                          # no staging directory is ever left behind
+                shutil.rmtree(tmpdir, ignore_errors=True)
         comm.barrier()
 
 

@@ -63,7 +63,6 @@ from __future__ import annotations
 
 import logging
 import math
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -404,8 +403,8 @@ class SteadySolver:
     bounds
         Enforce ``z >= 1`` (needs a ``vi*`` SNES type).
     failure_dir
-        Where the last iterate of a failed solve is written (default: a new
-        temporary directory).
+        Where the last iterate of a failed solve is written (default None:
+        not saved, so no stray temporary directories).
     """
 
     def __init__(self, problem, preset: str = "lu", options: Optional[Dict[str, object]] = None,
@@ -483,10 +482,9 @@ class SteadySolver:
                                history=hist, path=path)
 
     def _save_failure(self, name: str) -> Optional[str]:
-        comm = self.problem.comm
         d = self.failure_dir
-        if d is None:
-            d = comm.bcast(tempfile.mkdtemp(prefix="fegran-failure-") if comm.rank == 0 else None, root=0)
+        if d is None:                   # no output directory: nothing is left behind (the error says so)
+            return None
         try:
             return str(write_state(Path(d) / f"{name}.xdmf", self.problem))
         except Exception as e:          # never mask the convergence failure by an I/O error

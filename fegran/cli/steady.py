@@ -41,12 +41,15 @@ def register(subparsers) -> None:
     p.add_argument("--max-it", type=int, default=None, help="SNES iteration limit (default 50)")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="write steady.xdmf (z, n, T, psi on the physical box) and steady.json here")
+    p.add_argument("--no-memory-check", action="store_true",
+                   help="run even when the mesh needs more memory than the machine has (estimate)")
     p.set_defaults(func=run)
 
 
 def _validate(args):
     """All input checks, before anything is built or written (exit code 2 via ParameterError)."""
     from ..errors import ParameterError, require_positive
+    from ..guard import check_memory, check_mesh_file, check_out_dir, check_petsc_options
     from ..strip import check_f
 
     crs, L = crs_and_L(args)
@@ -55,36 +58,38 @@ def _validate(args):
     for name in ("nx", "ny"):
         if getattr(args, name) < 2:
             raise ParameterError(name, getattr(args, name), "an integer >= 2")
-    if not (math.isfinite(args.beta) and args.beta >= 0):
-        raise ParameterError("beta", args.beta, ">= 0")
+    if not (math.isfinite(args.beta) and 0 <= args.beta <= 10):
+        raise ParameterError("beta", args.beta, "in [0, 10]")
     if not math.isfinite(args.perturb):
         raise ParameterError("perturb", args.perturb, "finite")
     if args.max_it is not None and args.max_it < 1:
         raise ParameterError("max-it", args.max_it, ">= 1")
-    if args.mesh is not None and not Path(args.mesh).is_file():
-        raise ParameterError("mesh", args.mesh, "an existing XDMF mesh file")
-    if args.out is not None and Path(args.out).exists() and not Path(args.out).is_dir():
-        raise ParameterError("out", args.out, "a directory (it is an existing file)")
+    if args.mesh is not None:
+        check_mesh_file(args.mesh)
+    else:
+        check_memory("steady", args.nx, args.ny, args.degree, insist=args.no_memory_check)
+    check_out_dir("out", args.out)
+    check_petsc_options(args.petsc_options)
     return crs, L
 
 
 def run(args) -> int:
     crs, L = _validate(args)
     from mpi4py import MPI
-    from petsc4py import PETSc
 
     from ..errors import ConvergenceError
-    from ..io import read_mesh, write_json, write_state
+    from ..guard import lock_out, read_mesh_checked, remove_previous
+    from ..io import write_json, write_state
     from ..problem2d import SteadyProblem
     from ..solver import SteadySolver
 
     t0 = time.perf_counter()
-    if args.petsc_options:
-        PETSc.Options().insertString(args.petsc_options)
-    mesh = read_mesh(args.mesh, MPI.COMM_WORLD) if args.mesh else None
+    mesh = read_mesh_checked(args.mesh, MPI.COMM_WORLD) if args.mesh else None
     problem = SteadyProblem(L, args.f, args.delta, crs=crs, nx=args.nx, ny=args.ny, degree=args.degree,
                             beta=args.beta, mesh=mesh)
     problem.initial_guess(perturb=args.perturb)     # may raise ParameterError (A too large): nothing written yet
+    lock_out(args.out)                              # a second run on this --out is refused
+    stale = remove_previous(args.out, _RESULT_FILES)     # no file of an earlier run may sit beside this run's
     options = {} if args.max_it is None else {"snes_max_it": args.max_it}
     solver = SteadySolver(problem, preset=args.solver, options=options, failure_dir=args.out)
     common = dict(crs=crs.name, L_paper=args.L, perturb=args.perturb, solver=args.solver,
@@ -98,6 +103,10 @@ def run(args) -> int:
         out = problem.diagnostics()
         out.update(common, converged=False, error=str(e), residual_history=e.history, failed_iterate=e.path,
                    snes_iterations=solver.snes.getIterationNumber(), seconds_total=time.perf_counter() - t0)
+        if args.out is not None:           # the directory describes this (failed) run, nothing else
+            out["files"] = {"failed_iterate": e.path, "summary": str(Path(args.out) / "steady.json")}
+            out["removed_previous"] = stale
+            write_json(Path(args.out) / "steady.json", out, comm=MPI.COMM_WORLD)
         emit(args, out, human=lambda r: f"not converged: {r['error']}")
         return 3
     out = problem.diagnostics()
@@ -111,6 +120,10 @@ def run(args) -> int:
         write_json(d / "steady.json", out, comm=MPI.COMM_WORLD)
     emit(args, out, human=_human)
     return 0
+
+
+#: files a previous ``steady`` run may have left in --out
+_RESULT_FILES = ("steady.json", "steady.xdmf", "steady.h5", "failed_iterate.xdmf", "failed_iterate.h5")
 
 
 def _human(r: dict) -> str:
