@@ -738,9 +738,16 @@ class _Progress:
             self.bar.close()
 
 
+def _csv_field(v) -> str:
+    """A CSV field: empty where a value does not exist (None, NaN, inf), never ``nan``."""
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return ""
+    return repr(v)
+
+
 def _write_series(out: Path, series: List[dict]) -> Tuple[Path, Path]:
     csv = out / "series.csv"
-    lines = [",".join(SERIES_KEYS)] + [",".join(repr(r[k]) for k in SERIES_KEYS) for r in series]
+    lines = [",".join(SERIES_KEYS)] + [",".join(_csv_field(r[k]) for k in SERIES_KEYS) for r in series]
     write_text_atomic(csv, "\n".join(lines) + "\n")
     js = out / "series.json"
     write_text_atomic(js, dumps({k: [r[k] for r in series] for k in SERIES_KEYS}))
@@ -853,23 +860,17 @@ class Runner:
         os.replace(tmp, d / f"rank{self.comm.rank}.npz")
         self.comm.barrier()
         if self.comm.rank == 0:
-            write_text_atomic(d / "state.json", json.dumps(self._state()))
+            write_text_atomic(d / "state.json", dumps(self._state()))      # strict JSON (NaN -> null)
             _write_series(self.out, self.series)
 
     def _restore(self) -> bool:
         d = self.out / "checkpoint" if self.out is not None else None
         if d is None or not (d / "state.json").exists():
+            if d is not None:
+                log.info("no checkpoint in %s: starting afresh", d)
             return False
-        st = json.loads((d / "state.json").read_text())
-        mine = self.cfg.to_dict()
-        theirs = st["config"]
-        # everything that changes the trajectory must agree (the stop criterion may differ)
-        diff = {k: (theirs.get(k), v) for k, v in mine.items() if theirs.get(k) != v}
-        if diff:
-            raise ParameterError("resume", str(self.out), f"a run with the same parameters; differing: {diff}")
-        if st["n_ranks"] != self.comm.size:
-            raise ParameterError("resume", st["n_ranks"], f"the checkpoint's number of MPI ranks ({self.comm.size} now)")
-        z = np.load(d / f"rank{self.comm.rank}.npz")
+        st = validate_checkpoint(d, self.cfg, self.comm.size)
+        z = self._load_rank_arrays(d, st)
         self.evo.u_n.x.array[:] = z["u_n"]
         self.evo.u.x.array[:] = z["u_n"]
         self.hist_u = [z[f"hist_{i}"] for i in range(len(st["hist_t"]))]
@@ -879,6 +880,34 @@ class Runner:
         self.mass0, self.max_drift, self.steady_count = st["mass0"], st["max_drift"], st["steady_count"]
         self.wall_before, self.steps_before = st["wall_time"], st["steps_done"]
         return True
+
+    def _load_rank_arrays(self, d: Path, st: dict):
+        """This rank's arrays of the checkpoint, checked (sizes, finite) on every rank before any is used."""
+        n = self.evo.u_n.x.array.size
+        need = ["u_n"] + [f"hist_{i}" for i in range(len(st["hist_t"]))]
+        err, z = None, None
+        f = d / f"rank{self.comm.rank}.npz"
+        try:
+            with np.load(f) as npz:
+                z = {k: np.array(npz[k]) for k in need}
+            for k, a in z.items():
+                if a.shape != (n,) or not np.all(np.isfinite(a)):
+                    err = f"{f.name}: {k} has shape {a.shape} (expected ({n},)) or non-finite values"
+                    break
+        except KeyError as e:
+            err = f"{f.name}: array {e} missing"
+        except Exception as e:            # missing, truncated, not an npz
+            err = f"{f.name}: {type(e).__name__}: {e}"
+        if err is None:
+            for s in st["snapshots"]:
+                snap = self.out / "snapshots" / f"snap_{s['index']:05d}_r{self.comm.rank}.npz"
+                if not snap.is_file():
+                    err = f"snapshot file {snap} is missing"
+                    break
+        errs = [e for e in self.comm.allgather(err) if e]
+        if errs:
+            raise ParameterError("resume", str(d), f"a complete checkpoint ({'; '.join(errs)})")
+        return z
 
     # -- output --------------------------------------------------------------
     def _open_xdmf(self, rebuild: bool):
@@ -958,6 +987,7 @@ class Runner:
         steady = False
         stopped_early = False
         done_here = 0
+        dt_tried: List[float] = []
         try:
             while self.t < t_cap * (1 - 1e-12):
                 if max_steps is not None and done_here >= max_steps:
@@ -981,11 +1011,15 @@ class Runner:
                         self.checkpoint()
                         if self.out is not None:
                             path = str(self.out / "checkpoint")
-                        raise ConvergenceError(f"Newton failed at t = {self.t:.6g} with dt = {dt:.3g} "
+                        err = ConvergenceError(f"Newton failed at t = {self.t:.6g} with dt = {dt:.3g} "
                                                f"(SNES reason {res.reason}, {res.newton_its} its)", path=path)
+                        err.dt_history = dt_tried + [dt]
+                        raise err
+                    dt_tried.append(dt)
                     self.dt = max(cfg.dt_min, 0.25 * dt)
                     continue
                 # accepted
+                dt_tried = []                # the step sizes that failed since the last accepted step
                 nt_new = evo.nt_owned(evo.u)
                 nt_old = evo.nt_owned(evo.u_n)
                 num = self.comm.allreduce(float(np.sum((nt_new - nt_old) ** 2)), op=MPI.SUM)
@@ -1055,6 +1089,72 @@ class Runner:
         if self.out is not None and self.comm.rank == 0:
             write_text_atomic(self.out / "result.json", dumps(res.as_dict(), indent=1))
         return res
+
+
+#: keys of a checkpoint's state.json and a check of each value
+_CK_KEYS = {
+    "schema": lambda v: v == SCHEMA,
+    "config": lambda v: isinstance(v, dict),
+    "n_ranks": lambda v: isinstance(v, int) and v >= 1,
+    "t": lambda v: isinstance(v, (int, float)) and math.isfinite(v) and v >= 0,
+    "dt": lambda v: isinstance(v, (int, float)) and math.isfinite(v) and v > 0,
+    "step": lambda v: isinstance(v, int) and v >= 0,
+    "rejected": lambda v: isinstance(v, int) and v >= 0,
+    "hist_t": lambda v: isinstance(v, list) and all(isinstance(x, (int, float)) and math.isfinite(x) for x in v),
+    "series": lambda v: isinstance(v, list) and len(v) >= 1 and all(isinstance(r, dict) and set(SERIES_KEYS) <= set(r)
+                                                                  for r in v),
+    "snapshots": lambda v: isinstance(v, list) and all(isinstance(r, dict) and "index" in r and "t" in r for r in v),
+    "mass0": lambda v: isinstance(v, (int, float)) and math.isfinite(v) and v > 0,
+    "max_drift": lambda v: isinstance(v, (int, float)) and math.isfinite(v) and v >= 0,
+    "steady_count": lambda v: isinstance(v, int) and v >= 0,
+    "wall_time": lambda v: isinstance(v, (int, float)) and math.isfinite(v) and v >= 0,
+    "steps_done": lambda v: isinstance(v, int) and v >= 0,
+}
+
+
+def validate_checkpoint(d: PathLike, cfg: EvolveConfig, n_ranks: int) -> dict:
+    """The checked ``state.json`` of the checkpoint directory ``d`` (ParameterError naming what is wrong).
+
+    Checked: the file exists and is strict JSON, every field is present with a
+    finite value in its range (time, step size, counts, history), the
+    parameters match ``cfg``, the number of MPI ranks matches and each rank's
+    array file exists.  The arrays themselves are checked when they are loaded.
+    """
+    d = Path(d)
+    f = d / "state.json"
+
+    def bad(what: str):
+        return ParameterError("resume", str(d), f"a complete, valid checkpoint ({what})")
+
+    if not f.is_file():
+        raise bad(f"{f} does not exist")
+    try:
+        text = f.read_text()
+        st = json.loads(text)       # (NaN of older versions is read; the fields are checked below)
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise bad(f"{f.name} is not valid JSON: {e}") from None
+    if not isinstance(st, dict):
+        raise bad(f"{f.name} holds no JSON object")
+    missing = [k for k in _CK_KEYS if k not in st]
+    if missing:
+        raise bad(f"{f.name} lacks {missing}")
+    wrong = [f"{k} = {st[k]!r}"[:80] for k, ok in _CK_KEYS.items() if not ok(st[k])]
+    if wrong:
+        raise bad(f"{f.name} has invalid values: {', '.join(wrong)}")
+    if len(st["hist_t"]) > 3:
+        raise bad(f"{f.name} has {len(st['hist_t'])} history times (at most 3)")
+    mine = cfg.to_dict()
+    theirs = st["config"]
+    # everything that changes the trajectory must agree (the stop criterion may differ)
+    diff = {k: (theirs.get(k), v) for k, v in mine.items() if theirs.get(k) != v}
+    if diff:
+        raise ParameterError("resume", str(d.parent), f"a run with the same parameters; differing: {diff}")
+    if st["n_ranks"] != n_ranks:
+        raise ParameterError("resume", st["n_ranks"], f"the checkpoint's number of MPI ranks ({n_ranks} now)")
+    absent = [f"rank{r}.npz" for r in range(n_ranks) if not (d / f"rank{r}.npz").is_file()]
+    if absent:
+        raise bad(f"missing {absent}")
+    return st
 
 
 def evolve(cfg: EvolveConfig, t_end: Optional[float] = None, until_steady: bool = False,

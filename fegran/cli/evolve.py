@@ -36,35 +36,47 @@ def _config(args):
     return cfg.validate()
 
 
-def _check_run_options(args) -> None:
+def _check_run_options(args, cfg) -> None:
     from ..errors import ParameterError
+    from ..guard import check_memory, check_out_dir
 
     if args.t_end is not None and not (args.t_end > 0 and math.isfinite(args.t_end)):
         raise ParameterError("t-end", args.t_end, "> 0 (finite)")
-    if not (args.steady_tol > 0):
-        raise ParameterError("steady-tol", args.steady_tol, "> 0")
+    if not (args.steady_tol > 0 and math.isfinite(args.steady_tol)):
+        raise ParameterError("steady-tol", args.steady_tol, "> 0 (finite)")
+    if not (args.t_max > 0 and math.isfinite(args.t_max)):
+        raise ParameterError("t-max", args.t_max, "> 0 (finite)")
+    if not (0 <= args.seed < 2**32):
+        raise ParameterError("seed", args.seed, "an integer in [0, 2^32 - 1]")
     for name in ("checkpoint_every", "snapshot_every"):
         if getattr(args, name) < 0:
             raise ParameterError(name.replace("_", "-"), getattr(args, name), ">= 0 (0: never)")
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise ParameterError("out", str(out), "a directory")
+    check_memory("evolve", cfg.nx, cfg.ny, insist=args.no_memory_check)
+    out = check_out_dir("out", args.out)
     if not args.resume and (out / "checkpoint" / "state.json").exists():
         raise ParameterError("out", str(out), "a directory without a previous run (or give --resume)")
+    if args.resume and not (out / "checkpoint" / "state.json").exists():
+        raise ParameterError("resume", str(out), f"given with an --out that holds a checkpoint "
+                             f"({out / 'checkpoint' / 'state.json'} does not exist; "
+                             "run without --resume to start afresh)")
 
 
 def cmd_evolve(args) -> int:
     cfg = _config(args)
-    _check_run_options(args)
+    _check_run_options(args, cfg)
     # everything is validated: only now may files be written
     from mpi4py import MPI
 
-    from ..evolve import Evolution, Runner
+    from ..errors import ConvergenceError, Interrupted
+    from ..evolve import Evolution, Runner, validate_checkpoint
+    from ..guard import lock_out
 
     out = Path(args.out)
+    if args.resume:                  # the whole checkpoint is checked before anything is built
+        validate_checkpoint(out / "checkpoint", cfg, MPI.COMM_WORLD.size)
     evo = Evolution(cfg, MPI.COMM_WORLD)
     on_snapshot = None
-    if args.png:
+    if getattr(args, "png", True):      # (--no-png has no default in the namespace: see register)
         from ..figures_evolve import density_png
 
         def on_snapshot(runner, rec):
@@ -73,10 +85,34 @@ def cmd_evolve(args) -> int:
 
     runner = Runner(evo, out=out, checkpoint_every=args.checkpoint_every, snapshot_every=args.snapshot_every,
                     progress=not args.no_progress, on_snapshot=on_snapshot)
-    res = runner.run(t_end=args.t_end if args.t_end is not None else args.t_max,
-                     until_steady=args.until_steady, steady_tol=args.steady_tol, resume=args.resume)
+    lock_out(out)                    # a second run on this --out is refused
+    try:
+        res = runner.run(t_end=args.t_end if args.t_end is not None else args.t_max,
+                         until_steady=args.until_steady, steady_tol=args.steady_tol, resume=args.resume)
+    except ConvergenceError as e:
+        # one JSON object with the failure (exit 3); the checkpoint holds the last accepted state
+        d = _failure(runner, cfg, args, e)
+        if MPI.COMM_WORLD.rank == 0:     # result.json describes this run: its failure
+            from ..jsonutil import write_json_atomic
+            write_json_atomic(out / "result.json", d)
+        emit(args, d, human=lambda r: f"not converged: {r['error']}")
+        return 3
+    except KeyboardInterrupt:
+        ck = out / "checkpoint" / "state.json"
+        where = (f"last checkpoint {ck.parent} at t = {_ck_time(ck)}; continue with --resume" if ck.exists()
+                 else "no checkpoint written yet")
+        raise Interrupted(f"interrupted at t = {runner.t:.6g} (step {runner.step_no}); {where}") from None
     d = res.as_dict()
-    if args.png and MPI.COMM_WORLD.rank == 0:
+    if args.until_steady:
+        d["stopped_by"] = "steady" if res.steady else "t-max"
+        if not res.steady:
+            import logging
+            logging.getLogger("fegran").warning("--until-steady: reached --t-max = %g before a steady state "
+                                                "(relative rate %.3g > --steady-tol = %g)", args.t_max,
+                                                res.rate_final, args.steady_tol)
+    else:
+        d["stopped_by"] = "t-end"
+    if getattr(args, "png", True) and MPI.COMM_WORLD.rank == 0:
         from ..figures_evolve import series_png
 
         d["clusters_png"] = str(series_png(runner.series, out / "clusters.png",
@@ -93,6 +129,26 @@ def cmd_evolve(args) -> int:
                                    f"{r['steps_per_second']:.2f} steps/s, wall {r['wall_time']:.1f} s; "
                                    f"series in {r['series']}"))
     return 0
+
+
+def _ck_time(state_json: Path) -> str:
+    import json
+
+    try:
+        return f"{float(json.loads(state_json.read_text())['t']):.6g}"
+    except Exception:
+        return "?"
+
+
+def _failure(runner, cfg, args, e) -> dict:
+    """The JSON of a run whose Newton failed: where, with what dt, the run so far (exit code 3)."""
+    last = runner.series[-1] if runner.series else {}
+    return {"converged": False, "error": str(e), "t_failed": runner.t, "steps": runner.step_no,
+            "rejected": runner.rejected, "residual_history": e.history, "dt_history": getattr(e, "dt_history", []),
+            "checkpoint": e.path, "series": str(Path(args.out) / "series.csv") if runner.series else None,
+            "Yc_last": last.get("Yc"), "z_min_last": last.get("z_min"), "mass_drift": runner.max_drift,
+            "L": float(args.L), "L_crs": cfg.L, "f": cfg.f, "delta": cfg.delta, "crs": cfg.crs.name,
+            "nx": cfg.nx, "ny": cfg.ny, "theta": cfg.theta, "seed": cfg.seed, "config": cfg.to_dict()}
 
 
 def register(subparsers) -> None:
@@ -123,6 +179,9 @@ def register(subparsers) -> None:
     p.add_argument("--resume", action="store_true", help="continue the run whose checkpoint is in --out")
     p.add_argument("--checkpoint-every", type=int, default=50, help="checkpoint every N accepted steps (0: end only)")
     p.add_argument("--snapshot-every", type=int, default=50, help="XDMF/PNG snapshot every N steps (0: first/last)")
-    p.add_argument("--no-png", dest="png", action="store_false", help="no PNG snapshots")
+    p.add_argument("--no-png", dest="png", action="store_false", default=argparse.SUPPRESS,
+                   help="no PNG snapshots (default: PNGs are written)")
+    p.add_argument("--no-memory-check", action="store_true",
+                   help="run even when the mesh needs more memory than the machine has (estimate)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=cmd_evolve)
