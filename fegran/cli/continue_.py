@@ -65,12 +65,15 @@ def register(subparsers) -> None:
                    help="linear-solver preset of the bordered Newton system")
     p.add_argument("--petsc-options", default="", metavar="STR", help="extra PETSc options")
     p.add_argument("--out", default=None, metavar="DIR", help="write the branch table, PNG and end states here")
+    p.add_argument("--no-memory-check", action="store_true",
+                   help="run even when the mesh needs more memory than the machine has (estimate)")
     p.set_defaults(func=run)
 
 
 def _validate(args):
     """Every input check before anything is built or written (ParameterError: exit code 2)."""
     from ..errors import ParameterError, require_positive
+    from ..guard import check_memory, check_out_dir, check_petsc_options
     from ..strip import check_f
 
     crs, L = crs_and_L(args)
@@ -82,8 +85,8 @@ def _validate(args):
     for name in ("nx", "ny"):
         if getattr(args, name) < 2:
             raise ParameterError(name, getattr(args, name), "an integer >= 2")
-    if not (math.isfinite(args.beta) and args.beta >= 0):
-        raise ParameterError("beta", args.beta, ">= 0")
+    if not (math.isfinite(args.beta) and 0 <= args.beta <= 10):
+        raise ParameterError("beta", args.beta, "in [0, 10]")
     for name in ("ds", "ds_max", "max_delta_step", "yc_first"):
         require_positive(name.replace("_", "-"), getattr(args, name))
     if args.ds > args.ds_max:
@@ -92,8 +95,11 @@ def _validate(args):
         raise ParameterError("yc-first", args.yc_first, "in (0, 0.5) (|Yc| <= 1/2 for any density)")
     if args.max_steps < 1:
         raise ParameterError("max-steps", args.max_steps, ">= 1")
-    if args.out is not None and Path(args.out).exists() and not Path(args.out).is_dir():
-        raise ParameterError("out", args.out, "a directory (it is an existing file)")
+    if args.max_steps > 100000:
+        raise ParameterError("max-steps", args.max_steps, "<= 100000")
+    check_memory("continue", args.nx, args.ny, args.degree, insist=args.no_memory_check)
+    check_out_dir("out", args.out)
+    check_petsc_options(args.petsc_options)
     return crs, L
 
 
@@ -121,7 +127,6 @@ def _write_csv(path: Path, rows, comm) -> None:
 def run(args) -> int:
     crs, L = _validate(args)
     from mpi4py import MPI
-    from petsc4py import PETSc
 
     from ..continuation import DeltaContinuation
     from ..io import write_json, write_state
@@ -129,9 +134,12 @@ def run(args) -> int:
     from ..stability import solve_stability
 
     comm = MPI.COMM_WORLD
+    from ..guard import lock_out, remove_previous
+
     t0 = time.perf_counter()
-    if args.petsc_options:
-        PETSc.Options().insertString(args.petsc_options)
+    lock_out(args.out)                                 # a second run on this --out is refused
+    remove_previous(args.out, ["branch.csv", "branch.json", "branch.png", "end_plus.xdmf", "end_plus.h5",
+                               "end_minus.xdmf", "end_minus.h5"])   # nothing of an earlier run stays beside
     one_d = solve_stability(L, args.f, crs)            # the independent 1D reference, pi/k_c
     problem = SteadyProblem(L, args.f, args.delta_start, crs=crs, nx=args.nx, ny=args.ny, degree=args.degree,
                             beta=args.beta)

@@ -49,6 +49,9 @@ def _validate(args):
         raise ParameterError("out", str(out), "a file named *.xdmf")
     if out.parent != Path("") and out.parent.exists() and not out.parent.is_dir():
         raise ParameterError("out", str(out), "a path in a directory")
+    from ..guard import check_out_file
+
+    check_out_file("out", out)          # its directory exists or can be made, and is writable
     return msh, out
 
 

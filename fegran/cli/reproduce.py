@@ -16,6 +16,10 @@ def cmd_reproduce(args) -> int:
         if bad:
             from ..errors import ParameterError
             raise ParameterError("only", ",".join(bad), f"stage names from {sorted(names)}")
+    from ..guard import check_out_dir, lock_out
+
+    check_out_dir("out", args.out)
+    lock_out(args.out)                   # two reports into one folder at once are refused
     if mode == "full":
         import logging
         logging.getLogger("fegran").info(

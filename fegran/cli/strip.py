@@ -14,7 +14,6 @@ are validated before anything is computed or written.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from . import add_common, crs_and_L, emit
@@ -28,8 +27,8 @@ def _mesh_options(p: argparse.ArgumentParser) -> None:
 def _check_cells(args) -> None:
     from ..errors import ParameterError
 
-    if args.cells < 4:
-        raise ParameterError("cells", args.cells, "an integer >= 4 (cells of the 1D mesh)")
+    if not (4 <= args.cells <= 200000):
+        raise ParameterError("cells", args.cells, "an integer in [4, 200000] (cells of the 1D mesh)")
 
 
 def _head(args, crs, L) -> dict:
@@ -76,9 +75,14 @@ def cmd_stability_curve(args) -> int:
 
     crs, L = crs_and_L(args)
     _check_cells(args)
-    if args.n < 2:
-        raise ParameterError("n", args.n, "an integer >= 2 (points of f)")
+    if not (2 <= args.n <= 10000):
+        raise ParameterError("n", args.n, "an integer in [2, 10000] (points of f)")
+    from ..guard import check_out_dir, lock_out
+    from ..jsonutil import write_json_atomic
+
+    check_out_dir("out", args.out)
     # everything is validated: only now may the output directory be created
+    lock_out(args.out)
     from ..figures import marginal_curve_png
     from ..stability import marginal_curve
 
@@ -89,7 +93,7 @@ def cmd_stability_curve(args) -> int:
     out = _head(args, crs, L)
     out.update({k: v for k, v in mc.as_dict().items() if k not in ("L", "crs")})
     out["png"] = str(png)
-    (out_dir / f"{stem}.json").write_text(json.dumps(_jsonable(out), indent=1) + "\n")
+    write_json_atomic(out_dir / f"{stem}.json", out)            # strict JSON, atomic
     emit(args, out, human=lambda d: (f"f1 = {d['f1']}, f2 = {d['f2']}  (L = {d['L']:g}, {d['crs']})\n"
                                      f"wrote {d['png']}"))
     return 0

@@ -51,8 +51,8 @@ def _nx(args) -> int:
     from ..wnl import N_X_DEFAULT
 
     n = N_X_DEFAULT if args.n_x is None else int(args.n_x)
-    if n < 8:
-        raise ParameterError("n-x", n, ">= 8")
+    if not (8 <= n <= 4096):
+        raise ParameterError("n-x", n, "in [8, 4096]")
     return n
 
 
@@ -85,8 +85,17 @@ def run_curve(args) -> int:
 
     crs, L = crs_and_L(args)
     n_x = _nx(args)
-    if args.n < 3:
-        raise ParameterError("n", args.n, ">= 3")
+    if not (3 <= args.n <= 10000):
+        raise ParameterError("n", args.n, "in [3, 10000]")
+    if not (math.isfinite(args.delta_match) and args.delta_match > 0):
+        raise ParameterError("delta-match", args.delta_match, "> 0 (finite)")
+    if not math.isfinite(args.f_mark):
+        raise ParameterError("f-mark", args.f_mark, "finite")
+    from ..guard import check_out_dir, lock_out
+
+    if not args.no_png:
+        check_out_dir("out", args.out)      # before the work, not after it
+        lock_out(args.out)
     iv = instability_interval(L, crs, n_x=n_x)
     if not all(math.isfinite(v) for v in iv):
         raise ParameterError("L", args.L, f"such that both ends of the instability interval exist (found {iv})")
