@@ -233,7 +233,16 @@ BASE_BYTES = 0.3e9
 
 
 def available_memory() -> float:
-    """Bytes the machine can give (MemAvailable of /proc/meminfo, else physical memory)."""
+    """Bytes the machine can give (MemAvailable of /proc/meminfo, else physical memory).
+
+    ``FEGRAN_MEMORY_AVAILABLE`` (bytes) overrides it, e.g. to leave room for other jobs (and for tests).
+    """
+    env = os.environ.get("FEGRAN_MEMORY_AVAILABLE")
+    if env:
+        try:
+            return float(env)
+        except ValueError:
+            log.warning("FEGRAN_MEMORY_AVAILABLE=%r is no number; ignored", env)
     try:
         with open("/proc/meminfo") as fh:
             for line in fh:
