@@ -124,6 +124,14 @@ def run_command(func: Callable, args, prog: str) -> int:
     return total
 
 
+def check_parsed(args, prog: str, lists=("only",)) -> None:
+    """argparse turns a value ``--`` (``--a=--``) into an empty list: refuse it like any bad value (exit 2)."""
+    for k, v in vars(args).items():
+        if isinstance(v, list) and k not in lists:
+            _say(f"{prog}: error: argument --{k.replace('_', '-')}: expected one value, got {v!r}")
+            raise SystemExit(EXIT_INPUT)
+
+
 # --------------------------------------------------------------------------- output locations
 def _first_existing(p: Path) -> Path:
     p = Path(os.path.abspath(p))

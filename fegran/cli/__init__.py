@@ -107,8 +107,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     log.propagate = False
     # the JIT (ffcx/setuptools) logs compiler lines at INFO on the root logger: quiet unless --verbose
     logging.getLogger().setLevel(logging.DEBUG if verbose else logging.WARNING)
-    from ..guard import run_command
+    from ..guard import check_parsed, run_command
 
+    check_parsed(args, f"fegran {args.command}")
     # every failure, on any rank, ends every rank with one exit code and one message (fegran.guard)
     code = run_command(args.func, args, f"fegran {args.command}")
     if code == 2:
