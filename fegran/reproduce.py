@@ -499,6 +499,18 @@ def _collect_pngs(o) -> List[str]:
     return out
 
 
+def _read_cache(cfile: Path):
+    """A stage's cached result, or None when absent or unreadable (a broken cache file is recomputed)."""
+    if not cfile.exists():
+        return None
+    try:
+        d = json.loads(cfile.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        log.warning("stage cache %s is unreadable (%s): recomputing the stage", cfile, e)
+        return None
+    return d if isinstance(d, dict) else None
+
+
 def reproduce(out: Path, mode: str = "quick", only: Optional[List[str]] = None, force: bool = False) -> dict:
     """Run the stages (reusing cached ones), write ``report.json`` and ``report.md``; return all results."""
     if mode not in SETTINGS:
@@ -516,12 +528,13 @@ def reproduce(out: Path, mode: str = "quick", only: Optional[List[str]] = None, 
         digest = st.digest(ctx)
         cfile = cache / f"{st.name}.json"
         if st.name not in wanted:       # not asked for: shown in the report if a valid cache exists
-            if cfile.exists() and json.loads(cfile.read_text()).get("_digest") == digest:
-                ctx.results[st.name] = dict(json.loads(cfile.read_text()), _cached=True)
+            old = _read_cache(cfile)
+            if old is not None and old.get("_digest") == digest:
+                ctx.results[st.name] = dict(old, _cached=True)
             continue
         refresh = force and (not only or st.name in only)
-        if not refresh and cfile.exists():
-            cached = json.loads(cfile.read_text())
+        cached = None if refresh else _read_cache(cfile)
+        if cached is not None:
             if cached.get("_digest") == digest:
                 log.info("stage %s: cached (%s)", st.name, cfile)
                 cached["_cached"] = True

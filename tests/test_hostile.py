@@ -369,6 +369,7 @@ RANGE_CASES = [
     (["steady", "--f", "0.03", "--delta", "0.7", "--nx", "100000", "--ny", "100000"], "nx"),
     (["evolve", "--f", "0.03", "--delta", "1", "--nx", "1000000", "--t-end", "1"], "nx"),
     (["continue", "--f", "0.03", "--delta-start", "0.7", "--delta-stop", "0.8", "--nx", "10000000"], "nx"),
+    (["steady", *TINY_STEADY, "--max-it", str(10**12)], "max-it"),
     (["steady", *TINY_STEADY, "--petsc-options", "-fegran_ksp_type nosuchksp"], "petsc-options"),
     (["steady", *TINY_STEADY, "--petsc-options", "-fegran_pc_type bogus"], "petsc-options"),
     (["steady", *TINY_STEADY, "--petsc-options", "-fegran_snes_max_it abc"], "petsc-options"),
@@ -490,3 +491,17 @@ def test_mpi_broken_checkpoint_of_one_rank_is_refused_on_all(tmp_path):
     assert pr.returncode == 2, pr.stderr[-2000:]
     msgs = fegran_lines(pr.stderr, "evolve")
     assert len(msgs) == 1 and "resume must be" in msgs[0] and "rank1.npz" in msgs[0], pr.stderr[-2000:]
+
+
+# --------------------------------------------------------------------------- reproduce (a sibling)
+@pytest.mark.slow
+def test_reproduce_recomputes_a_broken_stage_cache(tmp_path):
+    out = tmp_path / "r"
+    pr = run(["reproduce", "--quick", "--only", "wnl", "--out", str(out), "--json"], timeout=900)
+    assert pr.returncode == 0, pr.stderr[-2000:]
+    (out / "cache" / "wnl.json").write_text('{"_digest": ')          # truncated
+    pr = run(["reproduce", "--quick", "--only", "wnl", "--out", str(out), "--json"], timeout=900)
+    assert pr.returncode == 0 and "Traceback" not in pr.stderr, pr.stderr[-2000:]
+    assert "unreadable" in pr.stderr
+    strict_json((out / "cache" / "wnl.json").read_text())
+    assert not (out / ".fegran.lock").exists()

@@ -42,32 +42,38 @@ def _text(v) -> str:
     return v if isinstance(v, str) else repr(v)
 
 
-def either(plausible, wild):
-    """Mostly plausible values (which run: 3 in 4), sometimes wild ones (which must be refused cleanly)."""
-    return st.one_of(plausible, plausible, plausible, wild)
-
-
 def opt(name, plausible, wild):
-    """``--name=value`` (the '=' form: a value such as '-inf' is not taken for an option), or absent."""
-    return st.one_of(st.none(), st.tuples(st.just(name), either(plausible, wild)))
+    """An option: its name, a plausible value strategy and a wild one."""
+    return name, plausible, wild
 
 
 def command(prog, *opts, fixed=()):
+    """``[prog, *fixed, --name=value ...]`` and the names given.
+
+    Half the draws use plausible values only (they mostly run: exit 0 or 3);
+    the other half give each option, independently, no value, a plausible one
+    or a wild one.  Values use the ``--name=value`` form, so that ``-inf`` is
+    not taken for an option.
+    """
     @st.composite
     def build(draw):
+        hostile = draw(st.sampled_from([False, True]))
         argv = [prog, *fixed]
         names = []
-        for o in opts:
-            v = draw(o)
-            if v is not None:
-                argv.append(f"--{v[0]}={_text(v[1])}")
-                names.append(v[0])
+        for name, plausible, wild in opts:
+            kind = draw(st.sampled_from(["absent", "plausible", "wild"])) if hostile else \
+                draw(st.sampled_from(["absent", "plausible"]))
+            if kind == "absent":
+                continue
+            v = draw(wild if kind == "wild" else plausible)
+            argv.append(f"--{name}={_text(v)}")
+            names.append(name)
         return argv + ["--json"], names
     return build()
 
 
-L_ = opt("L", st.sampled_from([12500.0, 8000.0, 20000.0, 1e3]), WILD_FLOAT)
-F_ = opt("f", st.floats(0.001, 0.06), WILD_FLOAT)
+L_ = opt("L", st.sampled_from([12500.0, 8000.0, 20000.0, 5e3]), WILD_FLOAT)
+F_ = opt("f", st.floats(0.005, 0.035), WILD_FLOAT)
 A_ = opt("a", st.floats(0.0, 0.9), WILD_FLOAT)
 CRS_ = opt("crs", st.sampled_from(["grossman", "jr"]), st.sampled_from(["", "GROSSMAN", "x"]))
 CELLS_ = opt("cells", st.integers(4, 120), WILD_INT)
@@ -78,7 +84,7 @@ STRIP = command("strip", L_, F_, A_, CRS_, CELLS_, opt("method", st.sampled_from
 STABILITY = command("stability", L_, F_, A_, CRS_, CELLS_, opt("degree", st.sampled_from([1, 2]), WILD_INT))
 STEADY = command("steady", L_, F_, CRS_, DELTA_,
                  opt("nx", st.integers(2, 8), WILD_INT), opt("ny", st.integers(2, 6), WILD_INT),
-                 opt("beta", st.floats(0.0, 4.0), WILD_FLOAT), opt("perturb", st.floats(-10.0, 10.0), WILD_FLOAT),
+                 opt("beta", st.floats(0.0, 4.0), WILD_FLOAT), opt("perturb", st.floats(-3.0, 3.0), WILD_FLOAT),
                  opt("max-it", st.integers(1, 20), WILD_INT), opt("degree", st.sampled_from([1, 2]), WILD_INT),
                  fixed=["--delta=0.7", "--nx=6", "--ny=4"])
 EVOLVE = command("evolve", L_, F_, DELTA_,
@@ -129,7 +135,7 @@ def check_outcome(argv, names, tmp):
 
 PROFILE = dict(deadline=None, database=None, derandomize=True, print_blob=True,
                suppress_health_check=list(HealthCheck))
-N_DEFAULT = {"strip": 10, "stability": 8, "steady": 10, "evolve": 10}
+N_DEFAULT = {"strip": 20, "stability": 15, "steady": 20, "evolve": 20}
 
 
 @pytest.mark.parametrize("prog,strategy", [("strip", STRIP), ("stability", STABILITY), ("steady", STEADY),
