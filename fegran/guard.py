@@ -199,6 +199,11 @@ def lock_out(path, name: str = "out") -> None:
     if comm.rank == 0:
         p = Path(path)
         lock = p / ".fegran.lock"
+        created = []                     # directories made here: removed again if the run leaves them empty
+        q = Path(os.path.abspath(p))
+        while not q.exists() and q != q.parent:
+            created.append(q)
+            q = q.parent
         try:
             p.mkdir(parents=True, exist_ok=True)
             fh = open(lock, "a+")
@@ -214,7 +219,7 @@ def lock_out(path, name: str = "out") -> None:
                 fh.truncate()
                 fh.write(f"fegran pid {os.getpid()} since {time.strftime('%Y-%m-%d %H:%M:%S')}\n")
                 fh.flush()
-                _LOCKS.append((lock, fh))
+                _LOCKS.append((lock, fh, created))
         except OSError as e:
             err = (name, str(path), f"a directory that can be created and locked ({e.strerror or e})")
     if comm.size > 1:
@@ -225,12 +230,17 @@ def lock_out(path, name: str = "out") -> None:
 
 def release_locks() -> None:
     while _LOCKS:
-        lock, fh = _LOCKS.pop()
+        lock, fh, created = _LOCKS.pop()
         try:
             os.remove(lock)
         except OSError:
             pass
         fh.close()
+        for d in created:                # innermost first; only if nothing was written into them
+            try:
+                d.rmdir()
+            except OSError:
+                break
 
 
 # --------------------------------------------------------------------------- memory
