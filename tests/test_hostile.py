@@ -308,6 +308,17 @@ def test_failed_evolve_prints_one_json_and_exits_3(tmp_path):
     assert res["converged"] is False and res["error"] == d["error"], "result.json describes the failure"
 
 
+def test_fresh_evolve_removes_an_earlier_runs_leftovers(tmp_path):
+    out = tmp_path / "ev"
+    (out / "png").mkdir(parents=True)
+    (out / "png" / "density_00009.png").write_bytes(b"old")
+    (out / "result.json").write_text('{"t_end": 99.0}')
+    pr = run(["evolve", *TINY_EVOLVE, "--t-end", "1e-3", "--out", str(out), "--json"])
+    assert pr.returncode == 0, pr.stderr[-2000:]
+    assert not (out / "png" / "density_00009.png").exists()
+    assert strict_json((out / "result.json").read_text())["t_end"] == pytest.approx(1e-3)
+
+
 # --------------------------------------------------------------------------- class 5: mesh files
 def _mesh_3d(path: Path):
     import meshio

@@ -69,7 +69,7 @@ def cmd_evolve(args) -> int:
 
     from ..errors import ConvergenceError, Interrupted
     from ..evolve import Evolution, Runner, validate_checkpoint
-    from ..guard import lock_out
+    from ..guard import lock_out, remove_previous
 
     out = Path(args.out)
     if args.resume:                  # the whole checkpoint is checked before anything is built
@@ -86,6 +86,11 @@ def cmd_evolve(args) -> int:
     runner = Runner(evo, out=out, checkpoint_every=args.checkpoint_every, snapshot_every=args.snapshot_every,
                     progress=not args.no_progress, on_snapshot=on_snapshot)
     lock_out(out)                    # a second run on this --out is refused
+    if not args.resume:              # a fresh run: no file of an earlier run stays beside this one's
+        old = [str(p.relative_to(out)) for pat in ("png/density_*.png", "snapshots/snap_*.npz")
+               for p in sorted(out.glob(pat))]
+        remove_previous(out, ["result.json", "series.csv", "series.json", "density.xdmf", "density.h5",
+                              "clusters.png", *old])
     try:
         res = runner.run(t_end=args.t_end if args.t_end is not None else args.t_max,
                          until_steady=args.until_steady, steady_tol=args.steady_tol, resume=args.resume)

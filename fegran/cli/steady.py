@@ -62,8 +62,10 @@ def _validate(args):
         raise ParameterError("beta", args.beta, "in [0, 10]")
     if not math.isfinite(args.perturb):
         raise ParameterError("perturb", args.perturb, "finite")
-    if args.max_it is not None and not 1 <= args.max_it <= 100000:
-        raise ParameterError("max-it", args.max_it, "an integer in [1, 100000]")
+    if args.max_it is not None and args.max_it < 1:
+        raise ParameterError("max-it", args.max_it, ">= 1")
+    if args.max_it is not None and args.max_it > 100000:
+        raise ParameterError("max-it", args.max_it, "<= 100000")
     if args.mesh is not None:
         check_mesh_file(args.mesh)
     else:

@@ -27,8 +27,10 @@ def _mesh_options(p: argparse.ArgumentParser) -> None:
 def _check_cells(args) -> None:
     from ..errors import ParameterError
 
-    if not (4 <= args.cells <= 200000):
-        raise ParameterError("cells", args.cells, "an integer in [4, 200000] (cells of the 1D mesh)")
+    if args.cells < 4:
+        raise ParameterError("cells", args.cells, "an integer >= 4 (cells of the 1D mesh)")
+    if args.cells > 200000:
+        raise ParameterError("cells", args.cells, "<= 200000 (cells of the 1D mesh)")
 
 
 def _head(args, crs, L) -> dict:
@@ -75,8 +77,10 @@ def cmd_stability_curve(args) -> int:
 
     crs, L = crs_and_L(args)
     _check_cells(args)
-    if not (2 <= args.n <= 10000):
-        raise ParameterError("n", args.n, "an integer in [2, 10000] (points of f)")
+    if args.n < 2:
+        raise ParameterError("n", args.n, "an integer >= 2 (points of f)")
+    if args.n > 10000:
+        raise ParameterError("n", args.n, "<= 10000 (points of f)")
     from ..guard import check_out_dir, lock_out
     from ..jsonutil import write_json_atomic
 

@@ -51,8 +51,10 @@ def _nx(args) -> int:
     from ..wnl import N_X_DEFAULT
 
     n = N_X_DEFAULT if args.n_x is None else int(args.n_x)
-    if not (8 <= n <= 4096):
-        raise ParameterError("n-x", n, "in [8, 4096]")
+    if n < 8:
+        raise ParameterError("n-x", n, ">= 8")
+    if n > 4096:
+        raise ParameterError("n-x", n, "<= 4096")
     return n
 
 
@@ -85,8 +87,10 @@ def run_curve(args) -> int:
 
     crs, L = crs_and_L(args)
     n_x = _nx(args)
-    if not (3 <= args.n <= 10000):
-        raise ParameterError("n", args.n, "in [3, 10000]")
+    if args.n < 3:
+        raise ParameterError("n", args.n, ">= 3")
+    if args.n > 10000:
+        raise ParameterError("n", args.n, "<= 10000")
     if not (math.isfinite(args.delta_match) and args.delta_match > 0):
         raise ParameterError("delta-match", args.delta_match, "> 0 (finite)")
     if not math.isfinite(args.f_mark):
