@@ -706,6 +706,7 @@ class EvolveResult:
     xdmf: Optional[str] = None
     snapshots: List[dict] = field(default_factory=list)
     config: dict = field(default_factory=dict)
+    stopped_by: str = "t-end"    #: "t-end", "steady", or "t-max" (--until-steady capped by the time limit)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -970,6 +971,7 @@ class Runner:
             require_positive("t_end", t_end)
         t_cap = float("inf") if t_end is None else float(t_end)
         self._t_start = time.perf_counter()
+        self._until_steady = until_steady
         evo, cfg = self.evo, self.cfg
         resumed = resume and self._restore()
         self._step_start = self.step_no
@@ -1085,7 +1087,9 @@ class Runner:
                            steps_per_second=steps_all / wall if wall > 0 else float("nan"),
                            series_csv=str(csv) if csv else None, series_json=str(js) if js else None,
                            xdmf=str(xd) if xd else None, snapshots=list(self.snapshots),
-                           config=self.cfg.to_dict())
+                           config=self.cfg.to_dict(),
+                           stopped_by="steady" if steady else ("t-max" if getattr(self, "_until_steady", False)
+                                                               else "t-end"))
         if self.out is not None and self.comm.rank == 0:
             write_text_atomic(self.out / "result.json", dumps(res.as_dict(), indent=1))
         return res

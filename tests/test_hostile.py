@@ -423,6 +423,7 @@ def test_until_steady_reaching_t_max_says_so(tmp_path):
     d = strict_json(pr.stdout)
     assert d["steady"] is False and d["stopped_by"] == "t-max" and d["t_end"] == pytest.approx(1e-3)
     assert "reached --t-max" in pr.stderr
+    assert strict_json((out / "result.json").read_text())["stopped_by"] == "t-max"
 
 
 def test_evolve_help_shows_the_png_default():

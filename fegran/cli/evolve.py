@@ -108,15 +108,11 @@ def cmd_evolve(args) -> int:
                  else "no checkpoint written yet")
         raise Interrupted(f"interrupted at t = {runner.t:.6g} (step {runner.step_no}); {where}") from None
     d = res.as_dict()
-    if args.until_steady:
-        d["stopped_by"] = "steady" if res.steady else "t-max"
-        if not res.steady:
+    if res.stopped_by == "t-max":
             import logging
             logging.getLogger("fegran").warning("--until-steady: reached --t-max = %g before a steady state "
                                                 "(relative rate %.3g > --steady-tol = %g)", args.t_max,
                                                 res.rate_final, args.steady_tol)
-    else:
-        d["stopped_by"] = "t-end"
     if getattr(args, "png", True) and MPI.COMM_WORLD.rank == 0:
         from ..figures_evolve import series_png
 
