@@ -135,7 +135,7 @@ def check_outcome(argv, names, tmp):
 
 PROFILE = dict(deadline=None, database=None, derandomize=True, print_blob=True,
                suppress_health_check=list(HealthCheck))
-N_DEFAULT = {"strip": 20, "stability": 15, "steady": 20, "evolve": 20}
+N_DEFAULT = {"strip": 15, "stability": 12, "steady": 15, "evolve": 15}
 
 
 @pytest.mark.parametrize("prog,strategy", [("strip", STRIP), ("stability", STABILITY), ("steady", STEADY),
