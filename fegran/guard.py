@@ -79,6 +79,7 @@ def run_command(func: Callable, args, prog: str) -> int:
     """Run ``func(args)``; return its exit code, the same on every rank, with one message on stderr."""
     from mpi4py import MPI
 
+    _sigterm_as_interrupt()
     world = MPI.COMM_WORLD
     if world.size == 1:
         try:
@@ -130,6 +131,18 @@ def check_parsed(args, prog: str, lists=("only",)) -> None:
         if isinstance(v, list) and k not in lists:
             _say(f"{prog}: error: argument --{k.replace('_', '-')}: expected one value, got {v!r}")
             raise SystemExit(EXIT_INPUT)
+
+
+def _sigterm_as_interrupt() -> None:
+    """SIGTERM (what ``mpirun`` sends every rank on Ctrl-C, and ``kill``'s default) ends a run as SIGINT does."""
+    import signal
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+    try:
+        signal.signal(signal.SIGTERM, handler)
+    except (ValueError, OSError):          # not the main thread
+        pass
 
 
 # --------------------------------------------------------------------------- output locations

@@ -438,7 +438,8 @@ SLOW_EVOLVE = ["evolve", "--f", "0.03", "--delta", "1", "--nx", "12", "--fixed-d
                "10", "--checkpoint-every", "10", "--no-png"]
 
 
-def test_sigint_one_line_naming_the_checkpoint_and_lock_refuses_a_second_run(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_sigint_one_line_naming_the_checkpoint_and_lock_refuses_a_second_run(tmp_path, sig):
     out = tmp_path / "ev"
     p = subprocess.Popen(FEGRAN + SLOW_EVOLVE + ["--out", str(out), "--json"], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, env=dict(os.environ))
@@ -452,7 +453,7 @@ def test_sigint_one_line_naming_the_checkpoint_and_lock_refuses_a_second_run(tmp
         msg = assert_refused(second, "evolve", "out")
         assert "no other fegran run" in msg and f"pid {p.pid}" in msg
         assert (out / ".fegran.lock").exists()
-        p.send_signal(signal.SIGINT)
+        p.send_signal(sig)
         stdout, stderr = p.communicate(timeout=60)
     finally:
         if p.poll() is None:
@@ -517,3 +518,26 @@ def test_reproduce_recomputes_a_broken_stage_cache(tmp_path):
     assert "unreadable" in pr.stderr
     strict_json((out / "cache" / "wnl.json").read_text())
     assert not (out / ".fegran.lock").exists()
+
+
+@pytest.mark.mpi
+def test_mpi_ctrl_c_one_line_naming_the_checkpoint(tmp_path):
+    """Ctrl-C on mpirun (which sends SIGTERM to every rank): one line, the checkpoint named, no lock left."""
+    out = tmp_path / "ev"
+    p = subprocess.Popen(["mpirun", "-n", "2"] + FEGRAN + SLOW_EVOLVE + ["--out", str(out), "--json"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+    try:
+        t0 = time.monotonic()
+        while not (out / "checkpoint" / "state.json").exists():
+            assert p.poll() is None and time.monotonic() - t0 < 180, "the run ended or never checkpointed"
+            time.sleep(0.1)
+        p.send_signal(signal.SIGINT)
+        stdout, stderr = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode != 0 and stdout == "" and "Traceback" not in stderr
+    msgs = fegran_lines(stderr, "evolve")
+    assert len(msgs) == 1 and "interrupted" in msgs[0] and str(out / "checkpoint") in msgs[0], stderr[-1000:]
+    assert not (out / ".fegran.lock").exists()
+    strict_json((out / "checkpoint" / "state.json").read_text())
