@@ -147,15 +147,14 @@ def configure_logging(verbose: bool = False) -> None:
 
 
 def main(argv: Optional[List[str]] = None) -> int:
-    from ..errors import ConvergenceError, ParameterError
-
     parser = build_parser()
     args = parser.parse_args(argv)
     configure_logging(getattr(args, "verbose", False))
-    try:
-        return int(args.func(args) or 0)
-    except ParameterError as e:
-        parser.exit(2, f"fegran {args.command}: error: {e}\n")
-    except ConvergenceError as e:
-        sys.stderr.write(f"fegran {args.command}: not converged: {e}\n")
-        return 3
+    from ..guard import check_parsed, run_command
+
+    check_parsed(args, f"fegran {args.command}")
+    # every failure, on any rank, ends every rank with one exit code and one message (fegran.guard)
+    code = run_command(args.func, args, f"fegran {args.command}")
+    if code == 2:
+        raise SystemExit(2)         # as argparse does for bad input
+    return code

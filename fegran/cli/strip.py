@@ -29,6 +29,8 @@ def _check_cells(args) -> None:
 
     if args.cells < 4:
         raise ParameterError("cells", args.cells, "an integer >= 4 (cells of the 1D mesh)")
+    if args.cells > 200000:
+        raise ParameterError("cells", args.cells, "<= 200000 (cells of the 1D mesh)")
 
 
 def _head(args, crs, L) -> dict:
@@ -77,7 +79,14 @@ def cmd_stability_curve(args) -> int:
     _check_cells(args)
     if args.n < 2:
         raise ParameterError("n", args.n, "an integer >= 2 (points of f)")
+    if args.n > 10000:
+        raise ParameterError("n", args.n, "<= 10000 (points of f)")
+    from ..guard import check_out_dir, lock_out
+    from ..jsonutil import write_json_atomic
+
+    check_out_dir("out", args.out)
     # everything is validated: only now may the output directory be created
+    lock_out(args.out)
     from ..figures import marginal_curve_png
     from ..jsonutil import write_json_atomic
     from ..stability import marginal_curve
@@ -89,7 +98,7 @@ def cmd_stability_curve(args) -> int:
     out = _head(args, crs, L)
     out.update({k: v for k, v in mc.as_dict().items() if k not in ("L", "crs")})
     out["png"] = str(png)
-    write_json_atomic(out_dir / f"{stem}.json", out)
+    write_json_atomic(out_dir / f"{stem}.json", out)            # strict JSON, atomic
     emit(args, out, human=lambda d: (f"f1 = {d['f1']}, f2 = {d['f2']}  (L = {d['L']:g}, {d['crs']})\n"
                                      f"wrote {d['png']}"))
     return 0

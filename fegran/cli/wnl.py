@@ -52,6 +52,8 @@ def _nx(args) -> int:
     n = N_X_DEFAULT if args.n_x is None else int(args.n_x)
     if n < 8:
         raise ParameterError("n-x", n, ">= 8")
+    if n > 4096:
+        raise ParameterError("n-x", n, "<= 4096")
     return n
 
 
@@ -87,7 +89,17 @@ def run_curve(args) -> int:
     n_x = _nx(args)
     if args.n < 3:
         raise ParameterError("n", args.n, ">= 3")
-    require_positive("delta-match", args.delta_match)
+    if args.n > 10000:
+        raise ParameterError("n", args.n, "<= 10000")
+    if not (math.isfinite(args.delta_match) and args.delta_match > 0):
+        raise ParameterError("delta-match", args.delta_match, "> 0 (finite)")
+    if not math.isfinite(args.f_mark):
+        raise ParameterError("f-mark", args.f_mark, "finite")
+    from ..guard import check_out_dir, lock_out
+
+    if not args.no_png:
+        check_out_dir("out", args.out)      # before the work, not after it
+        lock_out(args.out)
     iv = instability_interval(L, crs, method="chebyshev", n_x=n_x)
     if iv is None:
         raise ParameterError("L", args.L, "large enough for an instability interval (the strip is stable at every f)")
