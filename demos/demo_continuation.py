@@ -20,7 +20,7 @@
 # - both broken branches ($\pm Y_c$, mirror images) from the pitchfork, by
 #   amplitude steps in $Y_c$ and then pseudo-arclength;
 # - the bifurcation curve $|Y_c|(\Delta)$ against the weakly nonlinear
-#   prediction (MT420) of {py:mod}`fegran.wnl`: the paper's Fig. 3;
+#   prediction (MT420) of {py:mod}`fegran.wnl.coefficients`: the paper's Fig. 3;
 # - the end states of the two branches as VTK files
 #   (`continuation_end_plus.vtu`, `continuation_end_minus.vtu`; `.pvtu` +
 #   one piece per rank under MPI) with the fields `z`, `n`, `T`, `psi` on
@@ -28,9 +28,9 @@
 #   the + end state is drawn from its file, and the mirror symmetry of the
 #   two branches is checked on the files.
 #
-# The driver is {py:class}`fegran.continuation.DeltaContinuation`; it takes
-# the {py:class}`~fegran.problem2d.SteadyProblem` and solves its bordered
-# Newton system with {py:class}`~fegran.solver.SteadySolver`, with one
+# The driver is {py:class}`fegran.continuation.driver.DeltaContinuation`; it takes
+# the {py:class}`~fegran.steady.problem.SteadyProblem` and solves its bordered
+# Newton system with {py:class}`~fegran.steady.solver.SteadySolver`, with one
 # extra scalar unknown, $\Delta$.
 #
 #     .venv/bin/python demos/demo_continuation.py [--tiny] [--out DIR]
@@ -71,14 +71,14 @@ from pathlib import Path
 
 from mpi4py import MPI
 
-from fegran.constitutive import get_crs
-from fegran._dolfinx_compat import import_pyvista
-from fegran.continuation import DeltaContinuation
-from fegran.figures import crs_label, plot_bifurcation_curve
-from fegran.figures_fields import density_png
-from fegran.io import write_vtk
-from fegran.problem2d import SteadyProblem
-from fegran.wnl import wnl_coefficients
+from fegran.constitutive.relations import get_crs
+from fegran.base.dolfinx_compat import import_pyvista
+from fegran.continuation.driver import DeltaContinuation
+from fegran.figures.base import crs_label, plot_bifurcation_curve
+from fegran.figures.fields import density_png
+from fegran.base.io import write_vtk
+from fegran.steady.problem import SteadyProblem
+from fegran.wnl.coefficients import wnl_coefficients
 
 comm = MPI.COMM_WORLD
 
@@ -106,7 +106,7 @@ L, f = 12500.0, 0.030
 crs = get_crs("grossman")
 delta_start, delta_stop = (0.75, 0.95) if tiny else (0.75, 1.3)
 nx, ny, degree = (16, 8, 1) if tiny else (32, 12, 2)
-# growth rates (fegran.stability2d) at every point: filled = stable in the figure; skipped when tiny
+# growth rates (fegran.steady.stability) at every point: filled = stable in the figure; skipped when tiny
 stability = None if tiny else "quasistatic"
 t_start = time.perf_counter()
 # -
@@ -176,7 +176,7 @@ say(f"figure: {png}")
 
 # ### The end states as VTK, read back with pyvista
 #
-# {py:func}`fegran.io.write_vtk` writes the last state of each branch.  From
+# {py:func}`fegran.base.io.write_vtk` writes the last state of each branch.  From
 # the files: the density of the + end state (the figure), and the mirror
 # symmetry, $n_+(x, y) = n_-(x, \Delta - y)$ at every point.
 

@@ -9,7 +9,7 @@
 # # Symmetry breaking in time: a short time-dependent run, animated
 #
 # This demo integrates the time-dependent, friction-dominated hydrodynamics
-# of the driven granular gas ({py:mod}`fegran.evolve`) in a box
+# of the driven granular gas ({py:mod}`fegran.evolve.runner`) in a box
 # $[0,1]\times[0,\Delta]$ with $\Delta = 1.1$ at $\mathcal{L} = 12500$,
 # $f = 0.030$, where $\Delta_c = 0.841$: the strip state is unstable to
 # the longest lateral mode.  The run starts from the strip density plus 5 %
@@ -20,7 +20,7 @@
 #
 # - mass is conserved to round-off;
 # - the measured growth rate of $|Y_c|$ is compared with the quasi-static
-#   growth rate of the strip from {py:mod}`fegran.stability2d` (the limit
+#   growth rate of the strip from {py:mod}`fegran.steady.stability` (the limit
 #   of fast pressure equilibration, $D \to \infty$);
 # - the final state is handed to the steady solver at the same
 #   $(\mathcal{L}, f, \Delta)$ on the same mesh: the time-dependent
@@ -86,15 +86,15 @@ import numpy as np
 from mpi4py import MPI
 from scipy.spatial import cKDTree
 
-from fegran._dolfinx_compat import import_pyvista
-from fegran.constitutive import get_crs
-from fegran.evolve import EvolveConfig, Evolution, Runner
-from fegran.figures import crs_label
-from fegran.figures_fields import density_animation, density_grid, movie_formats
-from fegran.problem2d import SteadyProblem
-from fegran.solver import SteadySolver
-from fegran.stability import solve_stability
-from fegran.stability2d import LinearStability
+from fegran.base.dolfinx_compat import import_pyvista
+from fegran.constitutive.relations import get_crs
+from fegran.evolve.runner import EvolveConfig, Evolution, Runner
+from fegran.figures.base import crs_label
+from fegran.figures.fields import density_animation, density_grid, movie_formats
+from fegran.steady.problem import SteadyProblem
+from fegran.steady.solver import SteadySolver
+from fegran.strip.stability import solve_stability
+from fegran.steady.stability import LinearStability
 
 comm = MPI.COMM_WORLD
 
@@ -174,7 +174,7 @@ say(f"growth rate of |Yc|: {rate_run:.4f} (fit over {int(window.sum())} steps); 
 
 # ### Is the final state a steady state?
 #
-# The steady solver ({py:class}`~fegran.problem2d.SteadyProblem`, Newton
+# The steady solver ({py:class}`~fegran.steady.problem.SteadyProblem`, Newton
 # for $(z, \lambda)$ with the bound $z \ge 1$) is started from the run's
 # final density, $z = 1/\tilde n$, and $\lambda = 1/(\mathcal{L} P)$ with
 # the run's mean pressure $P$.  The meshes are the same graded grid (the

@@ -10,8 +10,8 @@
 #
 # This demo computes one steady state of the driven granular gas in the box
 # $[0,1]\times[0,\Delta]$ with the 2D solver
-# ({py:class}`fegran.problem2d.SteadyProblem`,
-# {py:class}`fegran.solver.SteadySolver`), at $\mathcal{L} = 12500$,
+# ({py:class}`fegran.steady.problem.SteadyProblem`,
+# {py:class}`fegran.steady.solver.SteadySolver`), at $\mathcal{L} = 12500$,
 # $f = 0.030$, $\Delta = 1.0$.  There the strip state is unstable
 # ($\Delta_c = 0.841$) and a second, laterally asymmetric state exists: the
 # cluster at the far wall $x = 0$ slides toward one corner.
@@ -22,7 +22,7 @@
 # falls back to the strip state, which is also a solution at every
 # $\Delta$ (unstable above $\Delta_c$, but Newton does not care).  The demo
 # shows both.  The broken state's centre of mass is compared with the weakly
-# nonlinear prediction (MT420) of {py:mod}`fegran.wnl`.
+# nonlinear prediction (MT420) of {py:mod}`fegran.wnl.coefficients`.
 #
 # The state is written twice, with the fields `z`, `n = 1/z` (the density
 # $n/n_c$), `T`, `psi` on the physical box: as XDMF (`steady2d.xdmf` + `.h5`,
@@ -70,15 +70,15 @@ from pathlib import Path
 
 from mpi4py import MPI
 
-from fegran.constitutive import get_crs
-from fegran.figures import crs_label
-from fegran.figures_fields import density_png
-from fegran._dolfinx_compat import import_pyvista
-from fegran.io import read_fields, state_functions, write_state, write_vtk
-from fegran.problem2d import SteadyProblem
-from fegran.solver import SteadySolver
-from fegran.stability import solve_stability
-from fegran.wnl import wnl_coefficients
+from fegran.constitutive.relations import get_crs
+from fegran.figures.base import crs_label
+from fegran.figures.fields import density_png
+from fegran.base.dolfinx_compat import import_pyvista
+from fegran.base.io import read_fields, state_functions, write_state, write_vtk
+from fegran.steady.problem import SteadyProblem
+from fegran.steady.solver import SteadySolver
+from fegran.strip.stability import solve_stability
+from fegran.wnl.coefficients import wnl_coefficients
 
 comm = MPI.COMM_WORLD
 
@@ -163,10 +163,10 @@ say(f"MT420: B = {w.B:.4g} ({w.bifurcation}), |Yc| = {Yc_wnl:.5f}; 2D FE |Yc| = 
 
 # ### Output: XDMF and VTK files, and a PNG drawn from the VTK file
 #
-# {py:func}`fegran.io.state_functions` evaluates the output fields once;
-# {py:func}`fegran.io.write_state` writes them as XDMF (atomically: the
+# {py:func}`fegran.base.io.state_functions` evaluates the output fields once;
+# {py:func}`fegran.base.io.write_state` writes them as XDMF (atomically: the
 # `.xdmf` appears only when its `.h5` is complete) and
-# {py:func}`fegran.io.write_vtk` as VTK (each piece atomically, the `.pvtu`
+# {py:func}`fegran.base.io.write_vtk` as VTK (each piece atomically, the `.pvtu`
 # after its pieces).  Both hold the physical box $y = \Delta\eta$.
 
 # +

@@ -14,10 +14,10 @@
 #
 # - the *strip state* $Z(x)$ (laterally uniform cluster at the far wall
 #   $x = 0$) at $\mathcal{L} = 1.25\cdot 10^4$, $f = 0.030$, computed by
-#   shooting ({py:func}`fegran.strip.shoot`) and by dolfinx finite
-#   elements ({py:func}`fegran.strip_fe.solve_strip_fe`), which agree;
+#   shooting ({py:func}`fegran.strip.shooting.shoot`) and by dolfinx finite
+#   elements ({py:func}`fegran.strip.fe.solve_strip_fe`), which agree;
 # - its marginal stability (F130)-(F150) by SLEPc
-#   ({py:func}`fegran.stability.solve_stability`): $\sigma_{\min}$,
+#   ({py:func}`fegran.strip.stability.solve_stability`): $\sigma_{\min}$,
 #   $k_c$ and the critical aspect ratio $\Delta_c = \pi/k_c$;
 # - the marginal curve $\Delta_c(f)$ at $\mathcal{L} = 1.25\cdot10^4$ (the
 #   left curve of the paper's Fig. 1), as a PNG.
@@ -81,14 +81,14 @@ from mpi4py import MPI
 
 import dolfinx.fem
 
-from fegran._dolfinx_compat import import_pyvista
-from fegran.atomic import save_figure
-from fegran.constitutive import get_crs
-from fegran.figures import crs_label, marginal_curve_png, new_figure
-from fegran.io import write_vtk_functions
-from fegran.stability import delta_c_crossings, instability_interval, marginal_curve, solve_stability
-from fegran.strip import shoot
-from fegran.strip_fe import errors_against, solve_strip_fe
+from fegran.base.dolfinx_compat import import_pyvista
+from fegran.base.atomic import save_figure
+from fegran.constitutive.relations import get_crs
+from fegran.figures.base import crs_label, marginal_curve_png, new_figure
+from fegran.base.io import write_vtk_functions
+from fegran.strip.stability import delta_c_crossings, instability_interval, marginal_curve, solve_stability
+from fegran.strip.shooting import shoot
+from fegran.strip.fe import errors_against, solve_strip_fe
 
 rank0 = MPI.COMM_WORLD.rank == 0
 
@@ -161,7 +161,7 @@ say(f"at the paper's f = {f_paper:g}: sigma_min = {st_paper.sigma_min:+.4g} -> "
 #
 # The FE state $z_h$ (P2), the density $n/n_c = 1/z_h$ and the critical
 # mode $Y$ at the same nodes, as one VTK file of the 1D mesh (Lagrange
-# curve cells) by {py:func}`fegran.io.write_vtk_functions`.  The 1D problems
+# curve cells) by {py:func}`fegran.base.io.write_vtk_functions`.  The 1D problems
 # live on `MPI.COMM_SELF`: rank 0 writes.
 
 # +

@@ -1,14 +1,14 @@
 // Reference box [0,1] x [0,H] of fegran, structured, graded toward the elastic wall x = 0.
 //
-// Same x-nodes as fegran.mesh.graded_box: gmsh's "Progression r" gives node i at
+// Same x-nodes as fegran.base.mesh.graded_box: gmsh's "Progression r" gives node i at
 // (r^i - 1)/(r^n - 1); with r = exp(beta/nx) this is (exp(beta s) - 1)/(exp(beta) - 1),
-// s = i/nx, i.e. fegran.mesh.grade(s, beta).  Keep H = 1 (the reference square): the
+// s = i/nx, i.e. fegran.base.mesh.grade(s, beta).  Keep H = 1 (the reference square): the
 // solver maps y = Delta*eta in its forms, so one mesh serves every Delta.
 //
 //   gmsh -2 box_graded.geo -o box_graded.msh [-setnumber nx 64 -setnumber ny 32 -setnumber beta 3]
 //   python meshes/msh2xdmf.py box_graded.msh            # -> box_graded.xdmf (meshio, no gmsh needed)
 //
-// Physical tags: surface 1 = box; curves 1 = driving wall x = 1 (fegran.problem2d.DRIVING_WALL),
+// Physical tags: surface 1 = box; curves 1 = driving wall x = 1 (fegran.steady.problem.DRIVING_WALL),
 // 2 = side walls y = 0 and y = H, 3 = elastic wall x = 0.
 DefineConstant[ nx = {64, Name "cells in x"}, ny = {32, Name "cells in y"},
                 beta = {3.0, Name "grading toward x = 0 (0 = uniform)"}, H = {1.0, Name "height"} ];

@@ -5,14 +5,14 @@
 
 Uses meshio only; gmsh itself is needed just to mesh the ``.geo`` sources, and
 fegran never needs it (it builds the same structured graded box itself,
-:func:`fegran.mesh.graded_box`).  Load the result with
-``fegran.io.read_mesh(path)`` and pass it as ``SteadyProblem(..., mesh=...)``
+:func:`fegran.base.mesh.graded_box`).  Load the result with
+``fegran.base.io.read_mesh(path)`` and pass it as ``SteadyProblem(..., mesh=...)``
 or ``fegran steady --mesh box_graded.xdmf``.
 """
 import argparse
 import sys
 
-from fegran.io import msh_to_xdmf
+from fegran.base.io import msh_to_xdmf
 
 
 def main(argv=None) -> int:

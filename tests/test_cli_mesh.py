@@ -16,7 +16,7 @@ import pytest
 
 def _square(n: int = 4, height: float = 1.0, beta: float = 0.0):
     """Points and triangles of [0,1] x [0,height], n x n cells, x graded toward 0 by ``beta``."""
-    from fegran.mesh import grade
+    from fegran.base.mesh import grade
 
     xs = np.linspace(0.0, 1.0, n + 1)
     X, Y = np.meshgrid(grade(xs, beta), xs * height)
@@ -86,9 +86,9 @@ def test_triangles_preserved_and_steady_runs_on_the_converted_mesh(fegran_cmd, t
     """The README chain: ``fegran mesh box.msh`` then ``fegran steady --mesh box.xdmf``."""
     from mpi4py import MPI
 
-    from fegran._dolfinx_compat import geometry_dofmap
-    from fegran.io import read_mesh
-    from fegran.strip import shoot
+    from fegran.base.dolfinx_compat import geometry_dofmap
+    from fegran.base.io import read_mesh
+    from fegran.strip.shooting import shoot
 
     msh, pts, tri = _square_msh(tmp_path / "box.msh", n=12, beta=3.0)
     p = subprocess.run(fegran_cmd + ["mesh", str(msh), "--json"], capture_output=True, text=True, timeout=120)

@@ -6,9 +6,9 @@ import subprocess
 import pytest
 
 from fegran.cli import main
-from fegran.constitutive import get_crs
-from fegran.stability import sigma_min, solve_stability
-from fegran.strip import shoot
+from fegran.constitutive.relations import get_crs
+from fegran.strip.stability import sigma_min, solve_stability
+from fegran.strip.shooting import shoot
 
 
 def _run_json(capsys, argv):

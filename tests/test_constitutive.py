@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from fegran.constitutive import (A_GROSSMAN, GAMMA_PAPER, NU_C, L_from_physical, L_paper_to_jr,
+from fegran.constitutive.relations import (A_GROSSMAN, GAMMA_PAPER, NU_C, L_from_physical, L_paper_to_jr,
                                  get_crs)
 
 SETS = ["grossman", "jr"]

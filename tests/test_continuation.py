@@ -1,7 +1,7 @@
-"""Continuation through the symmetry-breaking pitchfork (fegran.continuation) and 2D stability (fegran.stability2d).
+"""Continuation through the symmetry-breaking pitchfork (fegran.continuation.driver) and 2D stability (fegran.steady.stability).
 
 Independent references: the 1D marginal-stability problem (F130)-(F150) of
-:mod:`fegran.stability` (its own FE mesh and SLEPc solve) for ``Delta_c =
+:mod:`fegran.strip.stability` (its own FE mesh and SLEPc solve) for ``Delta_c =
 pi/k_c`` and for the lateral eigenvalues ``sigma_1D + (j pi/Delta)^2`` of the
 strip; the mirror symmetry ``eta -> 1 - eta`` for the two broken branches
 (traced independently, from ``+phi_c`` and ``-phi_c``); the pitchfork normal
@@ -26,14 +26,14 @@ L = 12500.0
 
 @pytest.fixture(scope="module")
 def ref030():
-    from fegran.stability import solve_stability
+    from fegran.strip.stability import solve_stability
 
     return solve_stability(L, 0.030)
 
 
 @pytest.fixture(scope="module")
 def ref034():
-    from fegran.stability import solve_stability
+    from fegran.strip.stability import solve_stability
 
     return solve_stability(L, 0.034)
 
@@ -41,8 +41,8 @@ def ref034():
 @pytest.fixture(scope="module")
 def run030():
     """f = 0.030 (supercritical by the WNL analysis), P1 48x16, Delta 0.7 -> 1.0, both branches."""
-    from fegran.continuation import DeltaContinuation
-    from fegran.problem2d import SteadyProblem
+    from fegran.continuation.driver import DeltaContinuation
+    from fegran.steady.problem import SteadyProblem
 
     p = SteadyProblem(L, 0.030, 0.7, nx=48, ny=16)
     return DeltaContinuation(p).run(0.7, 1.0)
@@ -51,9 +51,9 @@ def run030():
 # --------------------------------------------------------------------------- stability2d on the strip
 def test_psi_spectrum_on_strip_is_1d_plus_k2(ref030):
     """Odd/even lateral modes of the strip: sigma_j -> sigma_1D + (j pi/Delta)^2 with refinement (psi metric)."""
-    from fegran.problem2d import SteadyProblem
-    from fegran.solver import SteadySolver
-    from fegran.stability2d import LinearStability, strip_lateral_sigma
+    from fegran.steady.problem import SteadyProblem
+    from fegran.steady.solver import SteadySolver
+    from fegran.steady.stability import LinearStability, strip_lateral_sigma
 
     delta = 1.5
     errs = []
@@ -74,9 +74,9 @@ def test_psi_spectrum_on_strip_is_1d_plus_k2(ref030):
 
 def test_quasistatic_strip_stability_counts_lateral_modes(ref030):
     """Growth rates of the strip: stable below Delta_c; at Delta = 3 one unstable mode per j with (j pi/Delta)^2 < k_c^2."""
-    from fegran.problem2d import SteadyProblem
-    from fegran.solver import SteadySolver
-    from fegran.stability2d import LinearStability
+    from fegran.steady.problem import SteadyProblem
+    from fegran.steady.solver import SteadySolver
+    from fegran.steady.stability import LinearStability
 
     kc2 = -ref030.sigma_min
     p = SteadyProblem(L, 0.030, 0.7, nx=48, ny=32)
@@ -100,16 +100,16 @@ def test_quasistatic_strip_stability_counts_lateral_modes(ref030):
 
 
 def test_quasistatic_growth_rate_matches_time_dependent_model():
-    """The unstable quasi-static eigenvalue of the strip at Delta = 1 is the growth rate of fegran.evolve at large D.
+    """The unstable quasi-static eigenvalue of the strip at Delta = 1 is the growth rate of fegran.evolve.runner at large D.
 
     Independent code (mixed (n, log p) time stepping on the physical box);
     the pencil is its D -> inf limit, the finite-D rate is about
     ``sigma D/(D + 800)`` here, so D = 1e5 is within 1 % of the limit.
     """
-    from fegran.evolve import EvolveConfig, Evolution
-    from fegran.problem2d import SteadyProblem
-    from fegran.solver import SteadySolver
-    from fegran.stability2d import LinearStability
+    from fegran.evolve.runner import EvolveConfig, Evolution
+    from fegran.steady.problem import SteadyProblem
+    from fegran.steady.solver import SteadySolver
+    from fegran.steady.stability import LinearStability
 
     delta, n = 1.0, 24
     p = SteadyProblem(L, 0.030, delta, nx=n, ny=n)
@@ -147,8 +147,8 @@ def test_delta_bif_matches_1d(run030, ref030):
 
 def test_delta_bif_converges_under_refinement(ref030):
     """The 2D pitchfork approaches the 1D value at second order for P1."""
-    from fegran.continuation import DeltaContinuation
-    from fegran.problem2d import SteadyProblem
+    from fegran.continuation.driver import DeltaContinuation
+    from fegran.steady.problem import SteadyProblem
 
     errs = []
     for nx, ny in ((24, 8), (48, 16)):
@@ -174,7 +174,7 @@ def test_broken_branches_mirror_symmetric_supercritical(run030):
         assert a.clusters == b.clusters == 1                   # one cluster, leaning to a corner
         assert a.y_peak == pytest.approx(a.delta) and b.y_peak == pytest.approx(0.0, abs=1e-12)
         assert a.mass_error < 1e-10
-    # the strip is one cluster too (fegran.clusters: the same count as the time-dependent runs)
+    # the strip is one cluster too (fegran.base.clusters: the same count as the time-dependent runs)
     assert all(p.clusters == 1 and math.isnan(p.y_peak) for p in run030.strip.points)
     # normal form of the pitchfork: (Delta - Delta_bif)/Yc^2 tends to a constant (amplitude steps Yc, 2Yc)
     q = [(p.delta - run030.delta_bif) / p.Yc**2 for p in plus.points[:2]]
@@ -183,8 +183,8 @@ def test_broken_branches_mirror_symmetric_supercritical(run030):
 
 def test_subcritical_fold_passed(ref034):
     """f = 0.034 (subcritical): the branch leaves delta_bif backward, folds, and returns; stability changes at the fold."""
-    from fegran.continuation import DeltaContinuation
-    from fegran.problem2d import SteadyProblem
+    from fegran.continuation.driver import DeltaContinuation
+    from fegran.steady.problem import SteadyProblem
 
     p = SteadyProblem(L, 0.034, 0.95, nx=48, ny=16)
     res = DeltaContinuation(p).run(0.95, 1.2, branches=(+1,))
@@ -260,8 +260,8 @@ def test_cli_continue_mpi_matches_serial(tmp_path):
 @pytest.mark.slow
 def test_far_above_threshold_single_close_packed_corner_cluster(ref030):
     """L = 12500, f = 0.030 from the pitchfork to Delta = 3: one corner cluster reaching close packing; strip unstable."""
-    from fegran.continuation import DeltaContinuation
-    from fegran.problem2d import SteadyProblem
+    from fegran.continuation.driver import DeltaContinuation
+    from fegran.steady.problem import SteadyProblem
 
     p = SteadyProblem(L, 0.030, 0.7, nx=48, ny=32)
     res = DeltaContinuation(p).run(0.7, 3.0)

@@ -12,7 +12,7 @@ on 2 ranks:
 * steady 2D: the weakly nonlinear prediction MT420 (1D ODEs) and serial vs MPI;
 * continuation: the 1D critical aspect ratio, MT420, the mirror symmetry of the branches;
 * time-dependent: exact mass conservation, the quasi-static growth rate of
-  ``fegran.stability2d``, and the steady solver started from the final state;
+  ``fegran.steady.stability``, and the steady solver started from the final state;
 * every demo's VTK output, read here with pyvista: against shooting (strip),
   the XDMF file beside it (steady), the mirror symmetry (continuation), the
   snapshot times of the run (time-dependent).
@@ -126,9 +126,9 @@ def check_strip_stability(d: dict, out: Path, ranks: int) -> None:
     _assert_png(strip_png, colours=[WALL_RED])        # the driving wall x = 1
     _assert_png(curve_png, colours=[LINE_BLUE])       # the Delta_c(f) curve
     # the VTK file the figure is drawn from: the FE nodes against shooting
-    from fegran._dolfinx_compat import import_pyvista
-    from fegran.constitutive import get_crs
-    from fegran.strip import shoot
+    from fegran.base.dolfinx_compat import import_pyvista
+    from fegran.constitutive.relations import get_crs
+    from fegran.strip.shooting import shoot
 
     assert d["vtk"] == str(out / "strip_state.vtu")
     grid = import_pyvista().read(d["vtk"])
@@ -142,7 +142,7 @@ def check_strip_stability(d: dict, out: Path, ranks: int) -> None:
 # --------------------------------------------------------------------------- steady 2D
 @checks("demo_steady2d.py")
 def check_steady(d: dict, out: Path, ranks: int) -> None:
-    from fegran.io import read_fields
+    from fegran.base.io import read_fields
 
     assert d["ranks"] == ranks
     # the finite start breaks the symmetry, the small one falls back to the strip
@@ -161,7 +161,7 @@ def check_steady(d: dict, out: Path, ranks: int) -> None:
     # the VTK file (the figure's source): one UnstructuredGrid with the XDMF file's fields
     from scipy.spatial import cKDTree
 
-    from fegran._dolfinx_compat import import_pyvista
+    from fegran.base.dolfinx_compat import import_pyvista
 
     pv = import_pyvista()
     vtk = Path(d["vtk"])
@@ -188,7 +188,7 @@ def check_continuation(d: dict, out: Path, ranks: int) -> None:
     # the end states as VTK: the physical box at Delta_end, mirror images of each other
     from scipy.spatial import cKDTree
 
-    from fegran._dolfinx_compat import import_pyvista
+    from fegran.base.dolfinx_compat import import_pyvista
 
     pv = import_pyvista()
     gp, gm = pv.read(d["vtk"]["+"]), pv.read(d["vtk"]["-"])
@@ -214,7 +214,7 @@ def check_evolve(d: dict, out: Path, ranks: int) -> None:
     assert Path(d["xdmf"]).is_file()
     _assert_png(d["strip"], colours=[WALL_RED])
     # the VTK series the animation is made from: the run's snapshot times, exactly
-    from fegran._dolfinx_compat import import_pyvista
+    from fegran.base.dolfinx_compat import import_pyvista
 
     assert d["vtk"] == str(out / "evolve" / "density.pvd")
     reader = import_pyvista().get_reader(d["vtk"])

@@ -1,7 +1,7 @@
-"""Time-dependent hydrodynamics (fegran.evolve): conservation, steady limit, orders, resume, CLI.
+"""Time-dependent hydrodynamics (fegran.evolve.runner): conservation, steady limit, orders, resume, CLI.
 
 Each check compares with an independent number: the mass with its initial
-value, the relaxed state with the shooting strip of :func:`fegran.strip.shoot`
+value, the relaxed state with the shooting strip of :func:`fegran.strip.shooting.shoot`
 (and its convergence under mesh refinement), the theta scheme's error with the
 theoretical orders, a resumed run with an unbroken one, the cluster counter
 with profiles whose clusters are known.
@@ -13,10 +13,10 @@ import subprocess
 import numpy as np
 import pytest
 
-from fegran.constitutive import get_crs
-from fegran.clusters import column_density, count_clusters
-from fegran.evolve import EvolveConfig, Evolution, Runner, noise_field
-from fegran.errors import ParameterError
+from fegran.constitutive.relations import get_crs
+from fegran.base.clusters import column_density, count_clusters
+from fegran.evolve.runner import EvolveConfig, Evolution, Runner, noise_field
+from fegran.base.errors import ParameterError
 
 L_PAPER = 12500.0
 

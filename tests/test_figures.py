@@ -1,6 +1,6 @@
 """Figures: the field pictures put the right colour at the right place; the curve figures are written.
 
-The check of :func:`fegran.figures_fields.render_field` is independent of the
+The check of :func:`fegran.figures.fields.render_field` is independent of the
 plotting code: a field known in closed form is rendered, and the colour of
 pixels at known physical points is compared with the colour map applied to
 the exact value (a flipped y axis, a wrong aspect ratio or a wrong colour
@@ -29,7 +29,7 @@ def _box_grid(delta: float, n: int = 20):
 def test_render_field_colours_at_known_points(delta):
     import matplotlib
 
-    from fegran.figures_fields import CMAP, density_grid, render_field
+    from fegran.figures.fields import CMAP, density_grid, render_field
 
     fields, exact = _box_grid(delta)
     grid, d = density_grid(fields)
@@ -46,10 +46,10 @@ def test_render_field_colours_at_known_points(delta):
 
 
 def test_density_png_from_problem_and_from_xdmf(tmp_path):
-    from fegran.figures_fields import FIELD, density_grid, density_png
-    from fegran.io import write_state
-    from fegran.problem2d import SteadyProblem
-    from fegran.solver import SteadySolver
+    from fegran.figures.fields import FIELD, density_grid, density_png
+    from fegran.base.io import write_state
+    from fegran.steady.problem import SteadyProblem
+    from fegran.steady.solver import SteadySolver
 
     p = SteadyProblem(12500.0, 0.030, 1.5, nx=12, ny=8)
     p.initial_guess()
@@ -68,7 +68,7 @@ def test_density_png_from_problem_and_from_xdmf(tmp_path):
 
 
 def test_density_animation_png_strip_without_movie(tmp_path):
-    from fegran.figures_fields import density_animation, density_grid
+    from fegran.figures.fields import density_animation, density_grid
 
     grids = []
     for k in range(4):
@@ -83,7 +83,7 @@ def test_density_animation_png_strip_without_movie(tmp_path):
 
 
 def test_curve_figures_are_written(tmp_path):
-    from fegran.figures import plot_bifurcation_curve, plot_wnl_curve
+    from fegran.figures.base import plot_bifurcation_curve, plot_wnl_curve
 
     f = np.linspace(0.001, 0.037, 12)
     curve = {"L": 12500.0, "crs": "grossman", "f": f, "B": np.sin(40 * f) * 10, "delta_c": 1 + 1 / (f * 100),

@@ -3,7 +3,7 @@ import json
 
 import pytest
 
-from fegran import reproduce as rp
+from fegran.reproduce import stages as rp
 
 
 @pytest.fixture

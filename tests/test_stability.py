@@ -6,14 +6,14 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from fegran.constitutive import get_crs
+from fegran.constitutive.relations import get_crs
 from pngcheck import LINE_BLUE, assert_png
-from fegran.figures import marginal_curve_png
-from fegran.errors import ConvergenceError, ParameterError
-from fegran.stability import (delta_c_crossings, instability_interval, marginal_curve, robin_beta, sigma_min,
+from fegran.figures.base import marginal_curve_png
+from fegran.base.errors import ConvergenceError, ParameterError
+from fegran.strip.stability import (delta_c_crossings, instability_interval, marginal_curve, robin_beta, sigma_min,
                               solve_stability)
-from fegran.strip import shoot
-from fegran.strip_fe import solve_strip_fe
+from fegran.strip.shooting import shoot
+from fegran.strip.fe import solve_strip_fe
 
 L_PAPER = 12500.0
 # docs/model.md's table (independent shooting): f, sigma_min, Delta_c (None: stable)
@@ -163,7 +163,7 @@ def test_bordered_newton_converges_where_the_z_block_is_singular():
     import scipy.linalg
     import scipy.sparse
     import dolfinx.fem.petsc
-    from fegran.strip_fe import _solver
+    from fegran.strip.fe import _solver
 
     crs = get_crs("grossman")
     f2 = brentq(lambda f: solve_stability(L_PAPER, f, crs).sigma_min, 0.0370, 0.0375, xtol=1e-13)

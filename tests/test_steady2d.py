@@ -20,12 +20,12 @@ from petsc4py import PETSc
 
 import dolfinx.fem
 
-from fegran._dolfinx_compat import function_space
-from fegran.errors import ConvergenceError, ParameterError
-from fegran.io import msh_to_xdmf, read_fields, read_json, read_mesh, write_state
-from fegran.mesh import grade
-from fegran.problem2d import SteadyProblem
-from fegran.solver import SteadySolver, amplitude_scalar
+from fegran.base.dolfinx_compat import function_space
+from fegran.base.errors import ConvergenceError, ParameterError
+from fegran.base.io import msh_to_xdmf, read_fields, read_json, read_mesh, write_state
+from fegran.base.mesh import grade
+from fegran.steady.problem import SteadyProblem
+from fegran.steady.solver import SteadySolver, amplitude_scalar
 
 L, F_AREA = 12500.0, 0.030
 DELTA_BELOW = 0.7      # below Delta_c = 0.8412 (docs/model.md): the strip is the only state
@@ -173,7 +173,7 @@ def test_real_space_multiplier_gives_the_bordered_state(degree):
     border from the real space's dofmap; the bordered system adds a column
     and a row by hand): the broken state at Delta = 1.0 must agree to 1e-10.
     """
-    from fegran._dolfinx_compat import has_real_space
+    from fegran.base.dolfinx_compat import has_real_space
 
     if not has_real_space():
         pytest.skip("this stack has no real function space (dolfinx 0.5, or no scifem)")
@@ -192,7 +192,7 @@ def test_real_space_multiplier_gives_the_bordered_state(degree):
 
 
 def test_real_space_multiplier_is_refused_where_the_stack_has_none():
-    from fegran._dolfinx_compat import has_real_space
+    from fegran.base.dolfinx_compat import has_real_space
 
     if has_real_space():
         pytest.skip("this stack has a real function space")
@@ -242,11 +242,11 @@ def test_small_amplitude_branch_matches_the_weakly_nonlinear_curve():
     """Near the pitchfork the 2D branch follows (MT420): Delta = Delta_c (1 + B (pi^2 Yc/2)^2).
 
     Independent methods: the 2D nonlinear solve at fixed Yc (P2) against the
-    1D weakly nonlinear coefficient B of :mod:`fegran.wnl` and Delta_c of
-    :mod:`fegran.stability`.  Measured: supercriticality Delta - Delta_c
+    1D weakly nonlinear coefficient B of :mod:`fegran.wnl.coefficients` and Delta_c of
+    :mod:`fegran.strip.stability`.  Measured: supercriticality Delta - Delta_c
     agrees to 0.3 % at Yc = 0.005 (B = 2.6695; the 2D points give 2.677).
     """
-    from fegran.wnl import wnl_coefficients
+    from fegran.wnl.coefficients import wnl_coefficients
 
     w = wnl_coefficients(L, F_AREA)
     yc = 0.005
@@ -287,7 +287,7 @@ def test_krylov_amg_preset_and_user_options_agree_with_lu():
 
 
 def test_fegran_leaves_no_default_in_the_options_database():
-    """fegran.petsc_options: defaults are in PETSc's database only while fegran configures or solves."""
+    """fegran.base.petsc_options: defaults are in PETSc's database only while fegran configures or solves."""
     before = {k: v for k, v in PETSc.Options().getAll().items() if k.startswith("fegran_")}
     p, r = _solve(DELTA_BELOW, 16, preset="gmres-hypre")
     s = SteadySolver(p)                                   # a second solver: LU, its own defaults
@@ -418,7 +418,7 @@ def _cli(argv, n=1, timeout=300):
 @pytest.mark.mpi
 @pytest.mark.parametrize("multiplier", ["border", "real"])
 def test_cli_json_serial_and_two_ranks_agree(tmp_path, multiplier):
-    from fegran._dolfinx_compat import has_real_space
+    from fegran.base.dolfinx_compat import has_real_space
 
     if multiplier == "real" and not has_real_space():
         pytest.skip("this stack has no real function space (dolfinx 0.5, or no scifem)")

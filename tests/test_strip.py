@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 from scipy.integrate import trapezoid
 
-from fegran.constitutive import get_crs
-from fegran.errors import ParameterError
-from fegran.strip import check_f, f_max, shoot
-from fegran.strip_fe import errors_against, solve_strip_fe
+from fegran.constitutive.relations import get_crs
+from fegran.base.errors import ParameterError
+from fegran.strip.shooting import check_f, f_max, shoot
+from fegran.strip.fe import errors_against, solve_strip_fe
 
 # docs/model.md, "Reference values with these CRs" (independent shooting, tolerances 1e-11)
 TABLE = [  # L, f, z(0), z(1)

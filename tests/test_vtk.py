@@ -1,4 +1,4 @@
-"""VTK output (:func:`fegran.io.write_vtk`, :class:`fegran.io.VTKSeries`): what pyvista reads back is dolfinx's state.
+"""VTK output (:func:`fegran.base.io.write_vtk`, :class:`fegran.base.io.VTKSeries`): what pyvista reads back is dolfinx's state.
 
 Every check reads the files with pyvista (``pyvista.read``, ``pyvista.get_reader``
 for the ``.pvd`` series) and compares the point arrays, point by point matched
@@ -34,8 +34,8 @@ import pytest
 from mpi4py import MPI
 from scipy.spatial import cKDTree
 
-from fegran._dolfinx_compat import eval_at_points, import_pyvista
-from fegran.constitutive import get_crs
+from fegran.base.dolfinx_compat import eval_at_points, import_pyvista
+from fegran.constitutive.relations import get_crs
 
 pv = import_pyvista()
 
@@ -44,7 +44,7 @@ L_PAPER, F, DELTA = 12500.0, 0.030, 0.7
 
 def _steady_problem(comm=MPI.COMM_SELF, degree=2):
     """A non-trivial 2D state (strip + a finite lateral mode), the same on any partition (no solve)."""
-    from fegran.problem2d import SteadyProblem
+    from fegran.steady.problem import SteadyProblem
 
     prob = SteadyProblem(L_PAPER, F, DELTA, crs=get_crs("grossman"), nx=10, ny=6, degree=degree, comm=comm)
     prob.initial_guess(perturb=6.0)
@@ -78,7 +78,7 @@ def _check_steady_grid(grid, prob) -> None:
 
 # --------------------------------------------------------------------------- serial
 def test_steady_vtu_serial_matches_dolfinx(tmp_path):
-    from fegran.io import write_vtk
+    from fegran.base.io import write_vtk
 
     prob = _steady_problem()
     path = write_vtk(tmp_path / "state.vtu", prob)
@@ -100,9 +100,9 @@ TIMES = [0.0, 1e-4 / 3, 0.1, 12.5 + 1.0 / 7, 1.0e6 / 3]
 def _write_series(out: Path, comm) -> list:
     import dolfinx.fem
 
-    from fegran._dolfinx_compat import function_space
-    from fegran.io import VTKSeries
-    from fegran.mesh import graded_box
+    from fegran.base.dolfinx_compat import function_space
+    from fegran.base.io import VTKSeries
+    from fegran.base.mesh import graded_box
 
     msh = graded_box(6, 4, 3.0, height=DELTA, comm=comm)
     V = function_space(msh, 1)
@@ -135,14 +135,14 @@ def test_series_times_and_values_serial(tmp_path):
     assert times == TIMES
     _check_series(tmp_path / "series.pvd", 6 * 4 * 4)           # crossed diagonals: 4 triangles per rectangle
     # a new series of the same name starts from nothing: no piece of the old one is left
-    from fegran.io import VTKSeries
+    from fegran.base.io import VTKSeries
 
     VTKSeries(tmp_path / "series.pvd", MPI.COMM_SELF)
     assert list((tmp_path / "series_vtk").iterdir()) == [] and not (tmp_path / "series.pvd").exists()
 
 
 def test_evolve_runner_series_has_snapshot_times_and_values(tmp_path):
-    from fegran.evolve import EvolveConfig, Evolution, Runner
+    from fegran.evolve.runner import EvolveConfig, Evolution, Runner
 
     cfg = EvolveConfig(L=L_PAPER, f=0.03, delta=1.2, nx=6, ny=6, seed=1, noise=0.05)
     evo = Evolution(cfg, MPI.COMM_SELF)
@@ -163,7 +163,7 @@ def test_evolve_runner_series_has_snapshot_times_and_values(tmp_path):
 
 def test_cli_steady_vtk_beside_xdmf(tmp_path, fegran_cmd):
     """``fegran steady --out``: steady.vtu holds the fields of steady.xdmf; ``--no-vtk`` leaves no VTK file."""
-    from fegran.io import read_fields
+    from fegran.base.io import read_fields
 
     out = tmp_path / "s"
     argv = fegran_cmd + ["steady", "--f", "0.03", "--delta", "0.9", "--nx", "12", "--ny", "6", "--perturb", "6",
@@ -191,7 +191,7 @@ MPI_SCRIPT = textwrap.dedent("""
     from mpi4py import MPI
     sys.path.insert(0, {tests!r})
     import test_vtk as T
-    from fegran.io import write_vtk
+    from fegran.base.io import write_vtk
     comm = MPI.COMM_WORLD
     out = Path(sys.argv[1])
     prob = T._steady_problem(comm)
@@ -206,7 +206,7 @@ MPI_SCRIPT = textwrap.dedent("""
 def test_two_ranks_pvtu_and_series(tmp_path):
     if shutil.which("mpirun") is None:
         pytest.skip("no mpirun")
-    from fegran.io import write_vtk
+    from fegran.base.io import write_vtk
 
     (tmp_path / "state.vtu").write_text("a file of an earlier serial run")
     script = tmp_path / "run.py"
@@ -236,7 +236,7 @@ def test_two_ranks_pvtu_and_series(tmp_path):
 
 def test_cli_continue_end_states_vtk(tmp_path, fegran_cmd):
     """``fegran continue --out``: end_plus/end_minus.vtu hold the XDMF end states, mirror images on the box."""
-    from fegran.io import read_fields
+    from fegran.base.io import read_fields
 
     out = tmp_path / "c"
     p = subprocess.run(fegran_cmd + ["continue", "--f", "0.03", "--delta-start", "0.75", "--delta-stop", "0.9",
@@ -264,7 +264,7 @@ def test_cli_continue_end_states_vtk(tmp_path, fegran_cmd):
 
 def test_evolve_resume_rebuilds_the_series(tmp_path):
     """An interrupted run resumed from its checkpoint: its .pvd lists exactly the snapshots of the run."""
-    from fegran.evolve import EvolveConfig, Evolution, Runner
+    from fegran.evolve.runner import EvolveConfig, Evolution, Runner
 
     cfg = EvolveConfig(L=L_PAPER, f=0.03, delta=1.2, nx=6, ny=6, seed=2, noise=0.05)
     out = tmp_path / "run"

@@ -15,11 +15,11 @@ import subprocess
 import numpy as np
 import pytest
 
-from fegran.constitutive import get_crs
-from fegran.fourier1d import FourierGalerkin, cheb01
-from fegran.strip import shoot
-from fegran.stability import instability_interval, sigma_min
-from fegran.wnl import (B_curve, galerkin_check,
+from fegran.constitutive.relations import get_crs
+from fegran.strip.fourier import FourierGalerkin, cheb01
+from fegran.strip.shooting import shoot
+from fegran.strip.stability import instability_interval, sigma_min
+from fegran.wnl.coefficients import (B_curve, galerkin_check,
                         wnl_coefficients)
 
 L = 12500.0
@@ -57,12 +57,12 @@ def test_mass_integral_f1_is_the_mass_derivative(routes):
     """f_1 of (MT420) is minus twice the first-order change of the mass (F60) along Y, by differences.
 
     ``∫_0^1 dx/z(Psi + eps Y)`` is evaluated by quadrature on the shooting strip
-    state and the FE eigenfunction (``fegran.stability``), with no WNL code: its
+    state and the FE eigenfunction (``fegran.strip.stability``), with no WNL code: its
     derivative in eps must be ``-f_1/2`` (F260 at first order).
     """
     from scipy.integrate import quad
 
-    from fegran.stability import solve_stability
+    from fegran.strip.stability import solve_stability
 
     a, _ = routes[0.030]
     st = shoot(L, 0.030, GROSS)

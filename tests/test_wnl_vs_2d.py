@@ -1,12 +1,12 @@
-r"""The weakly nonlinear bifurcation curve (MT420) of :mod:`fegran.wnl` against the 2D branch of :mod:`fegran.continuation`.
+r"""The weakly nonlinear bifurcation curve (MT420) of :mod:`fegran.wnl.coefficients` against the 2D branch of :mod:`fegran.continuation.driver`.
 
 Two independent computations of the same branch near the pitchfork:
 
 * MT420, ``|Y_c| = 2/(pi^2 B^{1/2}) |eps|^{1/2}`` with ``B`` from the 1D
-  strip problem and its second-order corrections (:func:`fegran.wnl.wnl_coefficients`,
+  strip problem and its second-order corrections (:func:`fegran.wnl.coefficients.wnl_coefficients`,
   Chebyshev route; the initial-value route agrees with it to 1e-6 or better, ``test_wnl.py``);
   for ``B < 0`` the same relation holds with ``eps < 0`` (the branch bends back);
-* the 2D finite-element branch of :class:`fegran.continuation.DeltaContinuation`:
+* the 2D finite-element branch of :class:`fegran.continuation.driver.DeltaContinuation`:
   pitchfork on the strip branch, then amplitude steps (fixed ``Y_c``, Delta the
   unknown: (A3) of ``continuation.py``, which gives ``Delta(Y_c)`` directly where
   Delta is a bad parameter), then pseudo-arclength.
@@ -82,10 +82,10 @@ def trace(f: float, crs_name: str = "grossman", *, yc_first: float = 0.001, ampl
           eps_stop: float = 0.02, max_delta_step: float = 0.002, nx: int = MESH["nx"], ny: int = MESH["ny"],
           eps_start: float = -0.005) -> Traced:
     """Strip from ``(1 + eps_start) Delta_c`` to ``(1 + eps_stop) Delta_c``, pitchfork, the + branch (P2)."""
-    from fegran.constitutive import get_crs
-    from fegran.continuation import DeltaContinuation
-    from fegran.problem2d import SteadyProblem
-    from fegran.wnl import wnl_coefficients
+    from fegran.constitutive.relations import get_crs
+    from fegran.continuation.driver import DeltaContinuation
+    from fegran.steady.problem import SteadyProblem
+    from fegran.wnl.coefficients import wnl_coefficients
 
     crs = get_crs(crs_name)
     L = crs.convert_L(L_PAPER)
@@ -131,7 +131,7 @@ def extrapolated_ratio(t: Traced) -> float:
 
 def amplitude_solves(t: Traced, ycs) -> List[float]:
     """Delta at fixed Y_c (amplitude equation A3) from the pitchfork, secant predictor; one Newton each."""
-    from fegran.continuation import State
+    from fegran.continuation.driver import State
 
     c, pf = t.continuation, t.result.pitchfork
     xs, ys, out = [pf.state], [0.0], []
@@ -150,7 +150,7 @@ def amplitude_solves(t: Traced, ycs) -> List[float]:
 
 def delta_at(t: Traced, yc: float) -> float:
     """Delta at fixed Y_c (amplitude equation A3), Newton from the problem's current state."""
-    from fegran.solver import SteadySolver, amplitude_scalar
+    from fegran.steady.solver import SteadySolver, amplitude_scalar
 
     p = t.continuation.problem
     SteadySolver(p, extra_scalars=[amplitude_scalar(p, yc)]).solve("failed_amplitude_test")
@@ -230,7 +230,7 @@ def test_small_B_matched_point_holds_only_close_to_threshold(star, super030):
     statement that holds at f = 0.030 fails at f*); at the eps where f* is 3 %
     off, the f = 0.030 branch is still within 1 %.
     """
-    from fegran.wnl import wnl_coefficients
+    from fegran.wnl.coefficients import wnl_coefficients
 
     t = star
     w = t.wnl

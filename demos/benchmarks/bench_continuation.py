@@ -2,13 +2,13 @@ r"""Benchmark of the continuation through the pitchfork: delta_bif against pi/k_
 
 Measures, for L = 12500 and the given f (default 0.030, supercritical; 0.034 is subcritical):
 
-1. ``delta_bif`` of :class:`fegran.continuation.DeltaContinuation` (zero of the
+1. ``delta_bif`` of :class:`fegran.continuation.driver.DeltaContinuation` (zero of the
    lowest odd eigenvalue along the strip branch) on P1 and P2 meshes against
-   ``pi/k_c`` of the 1D problem (F130)-(F150) of :mod:`fegran.stability`, with
+   ``pi/k_c`` of the 1D problem (F130)-(F150) of :mod:`fegran.strip.stability`, with
    the observed order ``log2(e_h/e_{h/2})`` and the seconds per pitchfork;
 2. (``--yc``) ``|Yc|/eps^{1/2}`` along the + branch for ``eps = Delta/Delta_bif - 1``
    up to 0.05 on a P2 mesh, against the weakly nonlinear (MT420) coefficient
-   of :func:`fegran.wnl.wnl_coefficients` (printed when that module exists).
+   of :func:`fegran.wnl.coefficients.wnl_coefficients` (printed when that module exists).
 
     python demos/benchmarks/bench_continuation.py
     python demos/benchmarks/bench_continuation.py --f 0.034 --yc
@@ -27,8 +27,8 @@ MESHES = [(1, 24, 8), (1, 48, 16), (1, 96, 32), (2, 12, 4), (2, 24, 8), (2, 48, 
 
 
 def pitchfork(f: float, degree: int, nx: int, ny: int, delta_c: float):
-    from fegran.continuation import DeltaContinuation
-    from fegran.problem2d import SteadyProblem
+    from fegran.continuation.driver import DeltaContinuation
+    from fegran.steady.problem import SteadyProblem
 
     t0 = time.perf_counter()
     p = SteadyProblem(L, f, 0.75 * delta_c, nx=nx, ny=ny, degree=degree)
@@ -43,7 +43,7 @@ def main() -> None:
     ap.add_argument("--f", type=float, default=0.030)
     ap.add_argument("--yc", action="store_true", help="also |Yc| against eps on the + branch (P2 24x8)")
     args = ap.parse_args()
-    from fegran.stability import solve_stability
+    from fegran.strip.stability import solve_stability
 
     dc = solve_stability(L, args.f).delta_c
     if dc is None:
@@ -59,8 +59,8 @@ def main() -> None:
         print(f"{f'P{deg} {nx}x{ny}':>10s} {nd:7d} {d:12.8f} {d / dc - 1.0:+11.3e} {order:6.2f} {sec:6.1f}")
     if not args.yc:
         return
-    from fegran.continuation import DeltaContinuation
-    from fegran.problem2d import SteadyProblem
+    from fegran.continuation.driver import DeltaContinuation
+    from fegran.steady.problem import SteadyProblem
 
     p = SteadyProblem(L, args.f, 0.9 * dc, nx=24, ny=8, degree=2)
     res = DeltaContinuation(p, stability=None, max_delta_step=0.004, yc_first=0.002, ds=0.01).run(
@@ -68,12 +68,12 @@ def main() -> None:
     br = res.branches[0]
     coef = None
     try:
-        from fegran.wnl import wnl_coefficients
+        from fegran.wnl.coefficients import wnl_coefficients
 
         coef = wnl_coefficients(L, args.f).yc_coefficient
     except ImportError:
         pass
-    print(f"\n+ branch, P2 24x8, delta_bif = {res.delta_bif:.8f}; MT420 coefficient (fegran.wnl): {coef}")
+    print(f"\n+ branch, P2 24x8, delta_bif = {res.delta_bif:.8f}; MT420 coefficient (fegran.wnl.coefficients): {coef}")
     print(f"{'eps':>9s} {'Delta':>10s} {'Yc':>10s} {'|Yc|/eps^1/2':>13s}")
     for pt in br.points:
         eps = pt.delta / res.delta_bif - 1.0

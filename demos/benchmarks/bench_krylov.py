@@ -45,8 +45,8 @@ def anchor(nx: int, comm) -> dict:
     import dolfinx.fem
     import dolfinx.fem.petsc
 
-    from fegran._dolfinx_compat import function_space, petsc_vec
-    from fegran.mesh import graded_box
+    from fegran.base.dolfinx_compat import function_space, petsc_vec
+    from fegran.base.mesh import graded_box
 
     mesh = graded_box(nx, nx // 2, comm=comm)
     V = function_space(mesh, 1)
@@ -112,8 +112,8 @@ def _mpi_max():
 def fegran_solve(nx: int, preset: str, comm) -> dict:
     from mpi4py import MPI
 
-    from fegran.problem2d import SteadyProblem
-    from fegran.solver import SteadySolver
+    from fegran.steady.problem import SteadyProblem
+    from fegran.steady.solver import SteadySolver
 
     p = SteadyProblem(CASE["L"], CASE["f"], CASE["delta"], nx=nx, ny=nx // 2, comm=comm)
     p.initial_guess(perturb=CASE["perturb"])

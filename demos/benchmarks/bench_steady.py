@@ -7,7 +7,7 @@ state plus the critical mode with amplitude A = 3, so Newton has a genuine 2D
 transient to remove (4-5 iterations) on every mesh; the answer is the strip
 state, so every run is also checked (``lam`` against shooting).
 
-Linear solvers (presets of :mod:`fegran.solver`, all switchable by PETSc
+Linear solvers (presets of :mod:`fegran.steady.solver`, all switchable by PETSc
 options): MUMPS LU of the full bordered matrix, and GMRES with a Schur
 fieldsplit whose z block is one AMG V-cycle (hypre BoomerAMG, PETSc GAMG).
 Each configuration runs with 1 and 2 MPI ranks (``mpirun -n``); the growth
@@ -40,9 +40,9 @@ def worker(nx_list, presets, degree, multipliers):
     """Runs inside mpirun: one JSON line per (nx, preset, multiplier) on rank 0."""
     from mpi4py import MPI
 
-    from fegran._dolfinx_compat import has_real_space
-    from fegran.problem2d import SteadyProblem
-    from fegran.solver import SteadySolver
+    from fegran.base.dolfinx_compat import has_real_space
+    from fegran.steady.problem import SteadyProblem
+    from fegran.steady.solver import SteadySolver
 
     if not has_real_space():
         multipliers = [m for m in multipliers if m != "real"]

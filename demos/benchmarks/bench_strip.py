@@ -26,10 +26,10 @@ def main() -> None:
     args = p.parse_args()
 
     t0 = time.perf_counter()
-    from fegran.constitutive import get_crs
-    from fegran.stability import instability_interval, marginal_curve, solve_stability
-    from fegran.strip import shoot
-    from fegran.strip_fe import solve_strip_fe
+    from fegran.constitutive.relations import get_crs
+    from fegran.strip.stability import instability_interval, marginal_curve, solve_stability
+    from fegran.strip.shooting import shoot
+    from fegran.strip.fe import solve_strip_fe
 
     crs = get_crs(args.crs)
     L = crs.convert_L(args.L)

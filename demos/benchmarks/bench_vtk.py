@@ -2,12 +2,12 @@ r"""Benchmark of fegran's VTK output against the solve and the XDMF output it si
 
 Measures, for the steady state of ``fegran steady`` (L = 12500, f = 0.030,
 Delta = 1, start strip + 8 x mode) on several meshes: the seconds of the
-Newton solve, of the output fields (:func:`fegran.io.state_functions`, computed
-once for both files), of :func:`fegran.io.write_state` (XDMF + HDF5) and of
-:func:`fegran.io.write_vtk` (``.vtu``, or ``.pvtu`` + pieces under MPI) given
+Newton solve, of the output fields (:func:`fegran.base.io.state_functions`, computed
+once for both files), of :func:`fegran.base.io.write_state` (XDMF + HDF5) and of
+:func:`fegran.base.io.write_vtk` (``.vtu``, or ``.pvtu`` + pieces under MPI) given
 those fields, each the best of ``--repeat`` writes, and the VTK file size.  Then, for a short
 ``fegran evolve`` run, the seconds per accepted step against the seconds of
-one VTK snapshot (:class:`fegran.io.VTKSeries`).
+one VTK snapshot (:class:`fegran.base.io.VTKSeries`).
 
     python demos/benchmarks/bench_vtk.py
     mpirun -n 2 python demos/benchmarks/bench_vtk.py
@@ -44,9 +44,9 @@ def best(fn, repeat: int) -> float:
 
 
 def steady(out: Path, repeat: int) -> None:
-    from fegran.io import state_functions, write_state, write_vtk
-    from fegran.problem2d import SteadyProblem
-    from fegran.solver import SteadySolver
+    from fegran.base.io import state_functions, write_state, write_vtk
+    from fegran.steady.problem import SteadyProblem
+    from fegran.steady.solver import SteadySolver
 
     say(f"steady state, {comm.size} rank(s): seconds (best of {repeat} writes)")
     say(f"{'mesh':>12s} {'dofs':>7s} {'solve':>8s} {'fields':>8s} {'xdmf':>8s} {'vtk':>8s} {'vtk/solve':>10s} "
@@ -70,7 +70,7 @@ def steady(out: Path, repeat: int) -> None:
 
 
 def evolve(out: Path) -> None:
-    from fegran.evolve import EvolveConfig, Evolution, Runner
+    from fegran.evolve.runner import EvolveConfig, Evolution, Runner
 
     for vtk in (False, True):
         cfg = EvolveConfig(L=12500.0, f=0.03, delta=1.2, nx=24, seed=1, noise=0.05)
@@ -81,7 +81,7 @@ def evolve(out: Path) -> None:
         wall = time.perf_counter() - t0
         say(f"evolve 24x{cfg.ny}, snapshot every step, vtk={vtk}: {res.steps} steps, {len(res.snapshots)} "
             f"snapshots, {wall:.2f} s ({wall / res.steps * 1e3:.1f} ms per step)")
-    from fegran.io import VTKSeries
+    from fegran.base.io import VTKSeries
 
     series = VTKSeries(out / "bench.pvd", comm)
     fs = [runner._nt_out, runner._T_out]                 # the snapshot functions of the last run

@@ -2,14 +2,14 @@ r"""Benchmark: the weakly nonlinear bifurcation curve (MT420) against the 2D bra
 
 For L = 12500 (the paper's), P2 finite elements on a small graded mesh:
 
-1. the + branch of :class:`fegran.continuation.DeltaContinuation` from the
+1. the + branch of :class:`fegran.continuation.driver.DeltaContinuation` from the
    discrete pitchfork ``Delta_bif`` (amplitude steps at fixed ``Y_c``, then
    pseudo-arclength) at the supercritical points f = 0.030 (Grossman CRs),
    the matched ``f*`` of docs/model.md (``Delta_c(f*) = 1.28``, the supercritical
-   side, computed by :func:`fegran.stability.delta_c_crossings`) and f = 0.0378 with the
+   side, computed by :func:`fegran.strip.stability.delta_c_crossings`) and f = 0.0378 with the
    Jenkins-Richman CRs of the same box; table of ``eps = Delta/Delta_bif - 1``,
    ``|Y_c|_2D``, ``|Y_c|_MT420 = 2/(pi^2 B^{1/2}) eps^{1/2}`` (``B`` from
-   :func:`fegran.wnl.wnl_coefficients`, initial-value route) and their ratio;
+   :func:`fegran.wnl.coefficients.wnl_coefficients`, initial-value route) and their ratio;
    the column ``ratio(1D)`` measures ``eps`` from the 1D ``pi/k_c`` instead,
    to show why the discrete pitchfork is the right origin;
 2. where the ratio leaves 1 % and 3 % (Brent in ``Y_c`` on fixed-``Y_c``
@@ -74,10 +74,10 @@ def mt420(B: float, eps: np.ndarray) -> np.ndarray:
 def run_point(label, crs_name, f, nx, ny, eps_stop, max_delta_step, eps_start=-0.005,
               amplitude_steps=6) -> Run:
     """Strip, pitchfork and + branch: amplitude steps Y_c = 0.0005 * 2^j, then arclength to eps_stop."""
-    from fegran.constitutive import get_crs
-    from fegran.continuation import DeltaContinuation
-    from fegran.problem2d import SteadyProblem
-    from fegran.wnl import wnl_coefficients
+    from fegran.constitutive.relations import get_crs
+    from fegran.continuation.driver import DeltaContinuation
+    from fegran.steady.problem import SteadyProblem
+    from fegran.wnl.coefficients import wnl_coefficients
 
     crs = get_crs(crs_name)
     L = crs.convert_L(L_PAPER)
@@ -104,7 +104,7 @@ class FixedYc:
     """Delta(Y_c) on the + branch by the amplitude equation, each Newton from the nearest solved state."""
 
     def __init__(self, run: Run):
-        from fegran.continuation import State
+        from fegran.continuation.driver import State
 
         self.run = run
         pf = run.res.pitchfork
@@ -114,7 +114,7 @@ class FixedYc:
         self.mode = pf.mode
 
     def delta(self, yc: float) -> float:
-        from fegran.solver import SteadySolver, amplitude_scalar
+        from fegran.steady.solver import SteadySolver, amplitude_scalar
 
         near = min(self.states, key=lambda y: abs(y - yc))
         x = self.states[near]
@@ -195,7 +195,7 @@ def figure(runs: List[Run], path: str, mesh: str = "") -> str:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from fegran.figures import crs_label
+    from fegran.figures.base import crs_label
 
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(11.0, 4.4))
     for i, r in enumerate(runs):
@@ -246,8 +246,8 @@ def main() -> None:
     ap.add_argument("--eps-max", type=float, default=0.1, help="trace the supercritical branches to this eps")
     ap.add_argument("--out", default="results/bench_wnl_vs_2d")
     args = ap.parse_args()
-    from fegran.stability import delta_c_crossings
-    from fegran.wnl import wnl_coefficients
+    from fegran.strip.stability import delta_c_crossings
+    from fegran.wnl.coefficients import wnl_coefficients
 
     t0 = time.perf_counter()
     f_star = delta_c_crossings(L_PAPER, 1.28, method="chebyshev")[0]

@@ -13,7 +13,7 @@ import logging
 import sys
 from typing import Callable, List, Optional
 
-from ..jsonutil import dumps, jsonable
+from fegran.base.jsonutil import dumps, jsonable
 
 _clean = jsonable   # the name the topic modules use
 
@@ -23,6 +23,8 @@ _TOPICS = ["fegran.cli.strip", "fegran.cli.steady", "fegran.cli.continue_", "feg
            "fegran.cli.reproduce"]
 
 log = logging.getLogger("fegran")
+
+__all__ = ["main", "build_parser", "configure_logging", "add_common", "crs_and_L", "emit"]
 
 
 def add_common(p: argparse.ArgumentParser, L: bool = True, f: bool = True) -> None:
@@ -40,8 +42,8 @@ def add_common(p: argparse.ArgumentParser, L: bool = True, f: bool = True) -> No
 
 def crs_and_L(args):
     """The CR set of ``--crs/--a`` and its scaled coefficient for the paper's ``--L``."""
-    from ..constitutive import A_GROSSMAN, get_crs
-    from ..errors import ParameterError, require_positive
+    from fegran.constitutive.relations import A_GROSSMAN, get_crs
+    from fegran.base.errors import ParameterError, require_positive
 
     a = A_GROSSMAN if args.a is None else args.a
     if args.crs != "grossman" and args.a is not None:
@@ -79,7 +81,7 @@ def emit(args, result: dict, human: Optional[Callable[[dict], str]] = None) -> N
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fegran", description=__doc__.splitlines()[0])
-    from .. import __version__
+    from fegran import __version__
     p.add_argument("--version", action="version", version=f"fegran {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
@@ -150,10 +152,10 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     configure_logging(getattr(args, "verbose", False))
-    from ..guard import check_parsed, run_command
+    from fegran.cli.guard import check_parsed, run_command
 
     check_parsed(args, f"fegran {args.command}")
-    # every failure, on any rank, ends every rank with one exit code and one message (fegran.guard)
+    # every failure, on any rank, ends every rank with one exit code and one message (fegran.cli.guard)
     code = run_command(args.func, args, f"fegran {args.command}")
     if code == 2:
         raise SystemExit(2)         # as argparse does for bad input

@@ -12,7 +12,7 @@ the stability of every point; the pitchfork ``delta_bif`` (zero of the
 lowest odd eigenvalue, Brent); from it the two mirror branches (``+Yc`` and
 ``-Yc``): amplitude steps (``Yc`` fixed, Delta solved for), then
 pseudo-arclength to ``--delta-stop``, folds passed.  See
-:mod:`fegran.continuation` and :mod:`fegran.stability2d`.
+:mod:`fegran.continuation.driver` and :mod:`fegran.steady.stability`.
 
 Output (``--out DIR``): ``branch.csv`` and ``branch.json`` (every point),
 ``branch.png`` (``Yc`` against Delta, ``z_min`` and the close-packed area),
@@ -32,7 +32,7 @@ import math
 import time
 from pathlib import Path
 
-from . import add_common, crs_and_L, emit
+from fegran.cli import add_common, crs_and_L, emit
 
 _BRANCHES = {"both": (+1, -1), "plus": (+1,), "minus": (-1,), "none": ()}
 
@@ -62,7 +62,7 @@ def register(subparsers) -> None:
     p.add_argument("--stability", choices=["quasistatic", "none"], default="quasistatic",
                    help="growth rates recorded at every point (default quasistatic)")
     p.add_argument("--wnl", action="store_true",
-                   help="draw the weakly nonlinear curve (MT420) of fegran.wnl in the PNG (supercritical only)")
+                   help="draw the weakly nonlinear curve (MT420) of fegran.wnl.coefficients in the PNG (supercritical only)")
     p.add_argument("--solver", choices=["lu", "gmres-gamg", "gmres-hypre"], default="lu",
                    help="linear-solver preset of the bordered Newton system")
     p.add_argument("--petsc-options", default="", metavar="STR", help="extra PETSc options")
@@ -76,9 +76,9 @@ def register(subparsers) -> None:
 
 def _validate(args):
     """Every input check before anything is built or written (ParameterError: exit code 2)."""
-    from ..errors import ParameterError, require_positive
-    from ..guard import check_memory, check_out_dir, check_petsc_options
-    from ..strip import check_f
+    from fegran.base.errors import ParameterError, require_positive
+    from fegran.cli.guard import check_memory, check_out_dir, check_petsc_options
+    from fegran.strip.shooting import check_f
 
     crs, L = crs_and_L(args)
     check_f(L, args.f, crs)
@@ -116,8 +116,8 @@ def _row(p: dict) -> dict:
 def _write_csv(path: Path, rows, comm) -> None:
     import csv
 
-    from ..io import atomic_path
-    from ..jsonutil import jsonable
+    from fegran.base.io import atomic_path
+    from fegran.base.jsonutil import jsonable
 
     with atomic_path(path, comm) as tmp:
         if comm.rank == 0:
@@ -132,13 +132,13 @@ def run(args) -> int:
     crs, L = _validate(args)
     from mpi4py import MPI
 
-    from ..continuation import DeltaContinuation
-    from ..io import remove_vtk, state_functions, write_json, write_state, write_vtk
-    from ..problem2d import SteadyProblem
-    from ..stability import solve_stability
+    from fegran.continuation.driver import DeltaContinuation
+    from fegran.base.io import remove_vtk, state_functions, write_json, write_state, write_vtk
+    from fegran.steady.problem import SteadyProblem
+    from fegran.strip.stability import solve_stability
 
     comm = MPI.COMM_WORLD
-    from ..guard import lock_out, remove_previous
+    from fegran.cli.guard import lock_out, remove_previous
 
     t0 = time.perf_counter()
     lock_out(args.out)                                 # a second run on this --out is refused
@@ -185,11 +185,11 @@ def run(args) -> int:
                 remove_vtk(d / name, comm)                  # no VTK file of an earlier run beside this one
         out["vtk"] = vtk if args.vtk else None
         if comm.rank == 0:
-            from ..figures_branch import branch_png
+            from fegran.figures.branch import branch_png
 
             coef = None
             if args.wnl and dc is not None:
-                from ..wnl import wnl_coefficients
+                from fegran.wnl.coefficients import wnl_coefficients
 
                 coef = wnl_coefficients(L, args.f, crs).yc_coefficient
             title = f"L = {args.L:g} ({crs.name}), f = {args.f:g}, P{args.degree} {args.nx}x{args.ny}"

@@ -1,6 +1,6 @@
 """``fegran evolve``: time-dependent friction-dominated hydrodynamics (the paper's Figs. 2-4).
 
-Runs the theta scheme of :mod:`fegran.evolve` from the strip (or uniform)
+Runs the theta scheme of :mod:`fegran.evolve.runner` from the strip (or uniform)
 density plus seeded noise, to ``--t-end`` or until the density's relative
 rate of change ``||nt^{k+1} - nt^k||_2/(dt ||nt^{k+1}||_2)`` stays below
 ``--steady-tol`` for three consecutive steps (``--until-steady``).  Writes into
@@ -17,13 +17,13 @@ import argparse
 import math
 from pathlib import Path
 
-from . import add_common, crs_and_L, emit
+from fegran.cli import add_common, crs_and_L, emit
 
 
 def _config(args):
-    """The validated :class:`fegran.evolve.EvolveConfig` of the arguments (raises ParameterError)."""
-    from ..errors import ParameterError, require_positive
-    from ..evolve import EvolveConfig
+    """The validated :class:`fegran.evolve.runner.EvolveConfig` of the arguments (raises ParameterError)."""
+    from fegran.base.errors import ParameterError, require_positive
+    from fegran.evolve.runner import EvolveConfig
 
     crs, L = crs_and_L(args)
     delta = require_positive("delta", args.delta)
@@ -38,8 +38,8 @@ def _config(args):
 
 
 def _check_run_options(args, cfg) -> None:
-    from ..errors import ParameterError
-    from ..guard import check_memory, check_out_dir
+    from fegran.base.errors import ParameterError
+    from fegran.cli.guard import check_memory, check_out_dir
 
     if args.t_end is not None and not (args.t_end > 0 and math.isfinite(args.t_end)):
         raise ParameterError("t-end", args.t_end, "> 0 (finite)")
@@ -68,9 +68,9 @@ def cmd_evolve(args) -> int:
     # everything is validated: only now may files be written
     from mpi4py import MPI
 
-    from ..errors import ConvergenceError, Interrupted
-    from ..evolve import Evolution, Runner, validate_checkpoint
-    from ..guard import lock_out, remove_previous
+    from fegran.base.errors import ConvergenceError, Interrupted
+    from fegran.evolve.runner import Evolution, Runner, validate_checkpoint
+    from fegran.cli.guard import lock_out, remove_previous
 
     out = Path(args.out)
     if args.resume:                  # the whole checkpoint is checked before anything is built
@@ -78,8 +78,8 @@ def cmd_evolve(args) -> int:
     evo = Evolution(cfg, MPI.COMM_WORLD)
     on_snapshot = None
     if getattr(args, "png", True):      # (--no-png has no default in the namespace: see register)
-        from ..figures_evolve import snapshot_title
-        from ..figures_fields import density_png
+        from fegran.figures.evolution import snapshot_title
+        from fegran.figures.fields import density_png
 
         def on_snapshot(runner, rec):
             return density_png(runner.evo, out / "png" / f"density_{rec['index']:05d}.png",
@@ -100,7 +100,7 @@ def cmd_evolve(args) -> int:
         # one JSON object with the failure (exit 3); the checkpoint holds the last accepted state
         d = _failure(runner, cfg, args, e)
         if MPI.COMM_WORLD.rank == 0:     # result.json describes this run: its failure
-            from ..jsonutil import write_json_atomic
+            from fegran.base.jsonutil import write_json_atomic
             write_json_atomic(out / "result.json", d)
         emit(args, d, human=lambda r: f"not converged: {r['error']}")
         return 3
@@ -116,7 +116,7 @@ def cmd_evolve(args) -> int:
                                             "(relative rate %.3g > --steady-tol = %g)", args.t_max,
                                             res.rate_final, args.steady_tol)
     if getattr(args, "png", True) and MPI.COMM_WORLD.rank == 0:
-        from ..figures_evolve import series_png
+        from fegran.figures.evolution import series_png
 
         d["clusters_png"] = str(series_png(runner.series, out / "clusters.png",
                                            title=f"L={args.L:g}, f={args.f:g}, Delta={args.delta:g}"))

@@ -6,10 +6,10 @@ Example (``meshes/README.md``)::
     fegran mesh box.msh                       # writes box.xdmf + box.h5 (atomically)
     fegran steady --mesh box.xdmf --f 0.030 --delta 0.7 --json
 
-The conversion is :func:`fegran.io.msh_to_xdmf` (meshio only; gmsh is not
+The conversion is :func:`fegran.base.io.msh_to_xdmf` (meshio only; gmsh is not
 needed): it keeps the cells of ``--cell-type`` and their physical tags and
 drops the z coordinate.  The result is then read back with dolfinx
-(:func:`fegran.io.read_mesh`) and summarised: cells, vertices, bounding box,
+(:func:`fegran.base.io.read_mesh`) and summarised: cells, vertices, bounding box,
 area, and whether it is the reference square ``[0,1]^2`` that the 2D solver
 expects (``y = Delta*eta`` is applied in the forms, so one reference mesh
 serves every aspect ratio).  Bad input exits with code 2 and writes nothing.
@@ -20,7 +20,7 @@ import contextlib
 import sys
 from pathlib import Path
 
-from . import emit
+from fegran.cli import emit
 
 
 def register(subparsers) -> None:
@@ -37,7 +37,7 @@ def register(subparsers) -> None:
 
 
 def _validate(args):
-    from ..errors import ParameterError
+    from fegran.base.errors import ParameterError
 
     msh = Path(args.msh)
     if not msh.is_file():
@@ -49,7 +49,7 @@ def _validate(args):
         raise ParameterError("out", str(out), "a file named *.xdmf")
     if out.parent != Path("") and out.parent.exists() and not out.parent.is_dir():
         raise ParameterError("out", str(out), "a path in a directory")
-    from ..guard import check_out_file
+    from fegran.cli.guard import check_out_file
 
     check_out_file("out", out)          # its directory exists or can be made, and is writable
     return msh, out
@@ -63,7 +63,7 @@ def _summary(xdmf: Path) -> dict:
 
     import dolfinx.fem
 
-    from ..io import read_mesh
+    from fegran.base.io import read_mesh
 
     mesh = read_mesh(xdmf, MPI.COMM_SELF)
     x = mesh.geometry.x[:, :2]
@@ -79,7 +79,7 @@ def _convert(msh: Path, out: Path, cell_type: str):
     """Convert and summarise; returns the summary dict or ``(name, value, allowed)`` of a bad input."""
     import meshio
 
-    from ..io import msh_to_xdmf
+    from fegran.base.io import msh_to_xdmf
 
     try:
         meshio.read(str(msh))                # a readable gmsh file? (before anything is written)
@@ -96,8 +96,8 @@ def _convert(msh: Path, out: Path, cell_type: str):
 def run(args) -> int:
     from mpi4py import MPI
 
-    from .. import io  # noqa: F401  (imports dolfinx, i.e. PetscInitialize: collective, so on every rank)
-    from ..errors import ParameterError
+    from fegran.base import io  # noqa: F401  (imports dolfinx, i.e. PetscInitialize: collective, so on every rank)
+    from fegran.base.errors import ParameterError
 
     msh, out = _validate(args)
     comm = MPI.COMM_WORLD

@@ -1,22 +1,22 @@
-"""``fegran reproduce``: the one-command reproduction report (see :mod:`fegran.reproduce`)."""
+"""``fegran reproduce``: the one-command reproduction report (see :mod:`fegran.reproduce.stages`)."""
 from __future__ import annotations
 
 from pathlib import Path
 
-from . import emit
+from fegran.cli import emit
 
 
 def cmd_reproduce(args) -> int:
-    from ..reproduce import SETTINGS, STAGES, reproduce
+    from fegran.reproduce.stages import SETTINGS, STAGES, reproduce
 
     mode = "full" if args.full else "quick"
     if args.only:
         names = {s.name for s in STAGES}
         bad = [n for n in args.only if n not in names]
         if bad:
-            from ..errors import ParameterError
+            from fegran.base.errors import ParameterError
             raise ParameterError("only", ",".join(bad), f"stage names from {sorted(names)}")
-    from ..guard import check_out_dir, lock_out
+    from fegran.cli.guard import check_out_dir, lock_out
 
     check_out_dir("out", args.out)
     lock_out(args.out)                   # two reports into one folder at once are refused

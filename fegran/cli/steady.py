@@ -18,7 +18,7 @@ import math
 import time
 from pathlib import Path
 
-from . import add_common, crs_and_L, emit
+from fegran.cli import add_common, crs_and_L, emit
 
 
 def register(subparsers) -> None:
@@ -54,10 +54,10 @@ def register(subparsers) -> None:
 
 def _validate(args):
     """All input checks, before anything is built or written (exit code 2 via ParameterError)."""
-    from .._dolfinx_compat import has_real_space
-    from ..errors import ParameterError, require_positive
-    from ..guard import check_memory, check_mesh_file, check_out_dir, check_petsc_options
-    from ..strip import check_f
+    from fegran.base.dolfinx_compat import has_real_space
+    from fegran.base.errors import ParameterError, require_positive
+    from fegran.cli.guard import check_memory, check_mesh_file, check_out_dir, check_petsc_options
+    from fegran.strip.shooting import check_f
 
     crs, L = crs_and_L(args)
     check_f(L, args.f, crs)
@@ -89,11 +89,11 @@ def run(args) -> int:
     crs, L = _validate(args)
     from mpi4py import MPI
 
-    from ..errors import ConvergenceError
-    from ..guard import lock_out, read_mesh_checked, remove_previous
-    from ..io import remove_vtk, state_functions, vtk_path, write_json, write_state, write_vtk
-    from ..problem2d import SteadyProblem
-    from ..solver import SteadySolver
+    from fegran.base.errors import ConvergenceError
+    from fegran.cli.guard import lock_out, read_mesh_checked, remove_previous
+    from fegran.base.io import remove_vtk, state_functions, vtk_path, write_json, write_state, write_vtk
+    from fegran.steady.problem import SteadyProblem
+    from fegran.steady.solver import SteadySolver
 
     t0 = time.perf_counter()
     mesh = read_mesh_checked(args.mesh, MPI.COMM_WORLD) if args.mesh else None

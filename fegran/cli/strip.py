@@ -16,7 +16,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from . import add_common, crs_and_L, emit
+from fegran.cli import add_common, crs_and_L, emit
 
 
 def _mesh_options(p: argparse.ArgumentParser) -> None:
@@ -25,7 +25,7 @@ def _mesh_options(p: argparse.ArgumentParser) -> None:
 
 
 def _check_cells(args) -> None:
-    from ..errors import ParameterError
+    from fegran.base.errors import ParameterError
 
     if args.cells < 4:
         raise ParameterError("cells", args.cells, "an integer >= 4 (cells of the 1D mesh)")
@@ -38,13 +38,13 @@ def _head(args, crs, L) -> dict:
 
 
 def cmd_strip(args) -> int:
-    from ..strip import check_f, shoot
+    from fegran.strip.shooting import check_f, shoot
 
     crs, L = crs_and_L(args)
     check_f(L, args.f, crs)
     _check_cells(args)
     if args.method == "fe":
-        from ..strip_fe import solve_strip_fe
+        from fegran.strip.fe import solve_strip_fe
 
         st = solve_strip_fe(L, args.f, crs, cells=args.cells, degree=args.degree)
         extra = {"cells": args.cells, "degree": args.degree, "newton_steps": st.newton_steps}
@@ -59,8 +59,8 @@ def cmd_strip(args) -> int:
 
 
 def cmd_stability(args) -> int:
-    from ..stability import solve_stability
-    from ..strip import check_f
+    from fegran.strip.stability import solve_stability
+    from fegran.strip.shooting import check_f
 
     crs, L = crs_and_L(args)
     check_f(L, args.f, crs)
@@ -73,7 +73,7 @@ def cmd_stability(args) -> int:
 
 
 def cmd_stability_curve(args) -> int:
-    from ..errors import ParameterError
+    from fegran.base.errors import ParameterError
 
     crs, L = crs_and_L(args)
     _check_cells(args)
@@ -81,15 +81,15 @@ def cmd_stability_curve(args) -> int:
         raise ParameterError("n", args.n, "an integer >= 2 (points of f)")
     if args.n > 10000:
         raise ParameterError("n", args.n, "<= 10000 (points of f)")
-    from ..guard import check_out_dir, lock_out
-    from ..jsonutil import write_json_atomic
+    from fegran.cli.guard import check_out_dir, lock_out
+    from fegran.base.jsonutil import write_json_atomic
 
     check_out_dir("out", args.out)
     # everything is validated: only now may the output directory be created
     lock_out(args.out)
-    from ..figures import marginal_curve_png
-    from ..jsonutil import write_json_atomic
-    from ..stability import marginal_curve
+    from fegran.figures.base import marginal_curve_png
+    from fegran.base.jsonutil import write_json_atomic
+    from fegran.strip.stability import marginal_curve
 
     mc = marginal_curve(L, crs, n=args.n, cells=args.cells, degree=args.degree)
     out_dir = Path(args.out)
@@ -105,7 +105,7 @@ def cmd_stability_curve(args) -> int:
 
 
 def _jsonable(d: dict) -> dict:
-    from . import _clean
+    from fegran.cli import _clean
 
     return _clean(d)
 

@@ -2,7 +2,7 @@
 
 ``fegran wnl --L 12500 --f 0.03 --json`` prints C, B, kc, delta_c,
 bifurcation and yc_coefficient (= 2/(pi^2 B^(1/2)) when B > 0, else null) of
-:func:`fegran.wnl.wnl_coefficients`; ``--check`` adds the other route and the
+:func:`fegran.wnl.coefficients.wnl_coefficients`; ``--check`` adds the other route and the
 derivation-free Fourier-Galerkin fit of C.
 
 ``fegran wnl-curve --L 12500 --out DIR --json`` prints B(f), C(f), Delta_c(f)
@@ -15,7 +15,7 @@ from __future__ import annotations
 import logging
 import os
 
-from . import add_common, crs_and_L, emit
+from fegran.cli import add_common, crs_and_L, emit
 
 log = logging.getLogger("fegran")
 
@@ -46,8 +46,8 @@ def register(sub) -> None:
 
 
 def _nx(args) -> int:
-    from ..errors import ParameterError
-    from ..wnl import N_X_DEFAULT
+    from fegran.base.errors import ParameterError
+    from fegran.wnl.coefficients import N_X_DEFAULT
 
     n = N_X_DEFAULT if args.n_x is None else int(args.n_x)
     if n < 8:
@@ -58,7 +58,7 @@ def _nx(args) -> int:
 
 
 def run_wnl(args) -> int:
-    from ..wnl import galerkin_check, wnl_coefficients
+    from fegran.wnl.coefficients import galerkin_check, wnl_coefficients
 
     crs, L = crs_and_L(args)
     n_x = _nx(args)
@@ -81,9 +81,9 @@ def run_wnl(args) -> int:
 
 
 def run_curve(args) -> int:
-    from ..errors import ParameterError, require_positive
-    from ..stability import delta_c_crossings, instability_interval
-    from ..wnl import B_curve, wnl_coefficients
+    from fegran.base.errors import ParameterError, require_positive
+    from fegran.strip.stability import delta_c_crossings, instability_interval
+    from fegran.wnl.coefficients import B_curve, wnl_coefficients
 
     crs, L = crs_and_L(args)
     n_x = _nx(args)
@@ -95,7 +95,7 @@ def run_curve(args) -> int:
         raise ParameterError("delta-match", args.delta_match, "> 0 (finite)")
     if not math.isfinite(args.f_mark):
         raise ParameterError("f-mark", args.f_mark, "finite")
-    from ..guard import check_out_dir, lock_out
+    from fegran.cli.guard import check_out_dir, lock_out
 
     if not args.no_png:
         check_out_dir("out", args.out)      # before the work, not after it
@@ -115,7 +115,7 @@ def run_curve(args) -> int:
                       "yc_coefficient": r.yc_coefficient})
     png = None
     if not args.no_png:
-        from ..figures import plot_wnl_curve
+        from fegran.figures.base import plot_wnl_curve
 
         name = f"wnl_curve_{crs.name}_L{args.L:g}.png"
         png = plot_wnl_curve(cur, os.path.join(args.out, name), f_mark=args.f_mark,

@@ -1,8 +1,8 @@
 """Pictures of time-dependent runs: snapshot titles, panels and time series (matplotlib).
 
 * :func:`snapshot_title` -- the title of a density snapshot; the picture is
-  fegran's one density picture, :func:`fegran.figures_fields.density_png`,
-  which takes the :class:`~fegran.evolve.Evolution` directly.
+  fegran's one density picture, :func:`fegran.figures.fields.density_png`,
+  which takes the :class:`~fegran.evolve.runner.Evolution` directly.
 * :func:`snapshot_panel` -- several snapshot PNGs side by side (Fig. 4 of the
   paper).
 * :func:`series_png` -- number of clusters, ``Yc`` and ``z_min`` against time.
@@ -14,17 +14,17 @@ from typing import Dict, List, Optional, Sequence, Union
 
 import numpy as np
 
-from .atomic import save_figure
-from .figures import new_figure
+from fegran.base.atomic import save_figure
+from fegran.figures.base import new_figure
 
 PathLike = Union[str, Path]
 
 
 def snapshot_title(evo, t: float, Yc: Optional[float] = None, n_clusters: Optional[int] = None) -> str:
-    """Title of a density snapshot of ``evo`` (an :class:`fegran.evolve.Evolution`): parameters, t, Yc, clusters.
+    """Title of a density snapshot of ``evo`` (an :class:`fegran.evolve.runner.Evolution`): parameters, t, Yc, clusters.
 
     The picture itself is fegran's one density picture,
-    :func:`fegran.figures_fields.density_png` (which takes ``evo`` directly).
+    :func:`fegran.figures.fields.density_png` (which takes ``evo`` directly).
     """
     c = evo.cfg
     title = f"L = {c.L:g}, f = {c.f:g}, Delta = {c.delta:g} ({c.crs.name} CRs): t = {t:.4g}"

@@ -1,13 +1,13 @@
 r"""Continuation in the aspect ratio Delta and branch switching at the symmetry-breaking pitchfork.
 
 These drivers take any problem object with the interface of
-:class:`fegran.problem2d.SteadyProblem` (``z, V, comm, delta, lam,
+:class:`fegran.steady.problem.SteadyProblem` (``z, V, comm, delta, lam,
 parameters, var, lazy_form("dR_ddelta"), Yc(), z_range(), ...``) and solve
-its bordered system with :class:`fegran.solver.SteadySolver`; they never look
+its bordered system with :class:`fegran.steady.solver.SteadySolver`; they never look
 inside the physics.  The unknowns are ``x = (z, lam, Delta)``; the residual
 is ``(R, G)`` of (F20)-(F60) plus one equation for Delta, appended to the
-bordered Newton matrix as an extra :class:`~fegran.solver.BorderScalar`
-(column ``dR/dDelta`` from :func:`fegran.problem2d.diff_form`, since the
+bordered Newton matrix as an extra :class:`~fegran.steady.solver.BorderScalar`
+(column ``dR/dDelta`` from :func:`fegran.steady.problem.diff_form`, since the
 forms depend on Delta explicitly through ``grad = (d/dx, Delta^{-1} d/deta)``
 and ``dxdy = Delta dx deta``):
 
@@ -41,17 +41,17 @@ and ``dxdy = Delta dx deta``):
     matrix and ``a`` such that ``Y_c`` changes by ``Y_c^*`` to first order;
     ``Y_c^* -> -Y_c^*`` gives the mirror branch.  After a few amplitude
     steps the branch is continued by (A1).  (A3) is
-    :func:`fegran.solver.amplitude_scalar`.
+    :func:`fegran.steady.solver.amplitude_scalar`.
 
 The pitchfork on the strip branch is located where the lowest odd eigenvalue
-of the linearised problem (:mod:`fegran.stability2d`, psi metric: the 2D
+of the linearised problem (:mod:`fegran.steady.stability`, psi metric: the 2D
 version of F130, ``sigma = sigma_1D + (pi/Delta)^2`` on the strip) changes
 sign: a Brent root search in Delta with a Newton solve of the strip at each
 trial value (bordered by the odd mode, (A4) of :class:`SymmetryEquation`,
 because the Newton matrix becomes singular there).  The zero of that
 eigenvalue is the singular point of the Newton matrix itself, so
 ``delta_bif`` is the discrete pitchfork.  Compare with ``Delta_c = pi/k_c``
-of :mod:`fegran.stability` (1D): P1 converges at second order, P2 at fourth
+of :mod:`fegran.strip.stability` (1D): P1 converges at second order, P2 at fourth
 (``demos/benchmarks/bench_continuation.py``).
 
 Typical use::
@@ -77,11 +77,11 @@ import dolfinx.fem
 import dolfinx.fem.petsc
 import ufl
 
-from .clusters import PROMINENCE, column_density, count_clusters
-from .constitutive import CLOSE_PACKED_TOL
-from .errors import ConvergenceError, ParameterError
-from .solver import BorderScalar, BorderedSystem, SteadySolver, amplitude_scalar, attach_border_pc
-from .stability2d import LinearStability, Spectrum
+from fegran.base.clusters import PROMINENCE, column_density, count_clusters
+from fegran.constitutive.relations import CLOSE_PACKED_TOL
+from fegran.base.errors import ConvergenceError, ParameterError
+from fegran.steady.solver import BorderScalar, BorderedSystem, SteadySolver, amplitude_scalar, attach_border_pc
+from fegran.steady.stability import LinearStability, Spectrum
 
 log = logging.getLogger("fegran")
 
@@ -129,7 +129,7 @@ class BranchPoint:
     dDelta_ds: float                #: tangent component; its sign change marks a fold
     snes_iterations: int
     mode: str                       #: "natural", "amplitude" or "arclength"
-    clusters: int = 0               #: number of clusters (:mod:`fegran.clusters`; 1 for the strip)
+    clusters: int = 0               #: number of clusters (:mod:`fegran.base.clusters`; 1 for the strip)
     y_peak: float = float("nan")    #: y (from the bottom wall) of the highest cluster (NaN: the strip)
     fold: bool = False
     stable: Optional[bool] = None   #: quasi-static growth rates all decaying (stability2d)
@@ -196,7 +196,7 @@ class ContinuationResult:
 
 
 def wall_clusters(problem, prominence: float = PROMINENCE) -> Tuple[int, float]:
-    """Clusters of the state (:mod:`fegran.clusters`: maxima of the column density ``rho = ∫ n dx``) and
+    """Clusters of the state (:mod:`fegran.base.clusters`: maxima of the column density ``rho = ∫ n dx``) and
     the y (from the bottom wall) where ``rho`` is largest: the highest cluster, or, on a weakly broken
     strip, the wall it leans to (NaN for the laterally uniform strip).  Collective.
     """
@@ -328,7 +328,7 @@ class DeltaContinuation:
     target_iterations
         Newton iterations per step that the step control aims at.
     stability
-        Metric of :class:`~fegran.stability2d.LinearStability` recorded at
+        Metric of :class:`~fegran.steady.stability.LinearStability` recorded at
         every point (``"quasistatic"``), or ``None`` to skip.
     nev
         Eigenvalues per stability solve.

@@ -1,6 +1,6 @@
 r"""Bordered Newton solver (PETSc SNES) for a field plus a few global scalars.
 
-The steady problem (:mod:`fegran.problem2d`) has the field ``z`` and one
+The steady problem (:mod:`fegran.steady.problem`) has the field ``z`` and one
 scalar, the multiplier ``lam`` of (F40) whose equation is the mass
 constraint (F60).  Newton's system is *bordered*:
 
@@ -57,13 +57,13 @@ Design (why this one):
   close-packed dead core can appear; the problem reports its area.
 
 Failure: when SNES does not converge, the last *finite* iterate is written to
-XDMF and :class:`fegran.errors.ConvergenceError` is raised with the residual
+XDMF and :class:`fegran.base.errors.ConvergenceError` is raised with the residual
 history.  The problem's fields are reset to that finite iterate; no NaN
 field is ever returned or written.
 
 Extension for continuation: :class:`BorderedSystem` takes a list of
 :class:`BorderScalar` s; a pseudo-arclength driver appends the continuation
-parameter (column ``dR/dDelta`` from :func:`fegran.problem2d.diff_form`, row
+parameter (column ``dR/dDelta`` from :func:`fegran.steady.problem.diff_form`, row
 the tangent) without touching the assembly code.
 """
 from __future__ import annotations
@@ -82,12 +82,12 @@ from petsc4py import PETSc
 import dolfinx.fem
 import dolfinx.fem.petsc
 
-from ._dolfinx_compat import (assemble_block_matrix, assemble_block_vector, block_matrix, block_vector,
+from fegran.base.dolfinx_compat import (assemble_block_matrix, assemble_block_vector, block_matrix, block_vector,
                               sparsity_graph)
-from .errors import ConvergenceError, ParameterError
-from .petsc_options import Options
-from .io import write_state          # a leaf module (dolfinx/meshio only), used for the failure dump
-from .problem2d import diff_form
+from fegran.base.errors import ConvergenceError, ParameterError
+from fegran.base.petsc_options import Options
+from fegran.base.io import write_state          # a leaf module (dolfinx/meshio only), used for the failure dump
+from fegran.steady.problem import diff_form
 
 log = logging.getLogger("fegran")
 
@@ -568,7 +568,7 @@ class SolveResult:
 
 
 class SteadySolver:
-    """PETSc SNES on the bordered system of a :class:`~fegran.problem2d.SteadyProblem`.
+    """PETSc SNES on the bordered system of a :class:`~fegran.steady.problem.SteadyProblem`.
 
     Parameters
     ----------

@@ -1,9 +1,9 @@
 """Figure of a continuation run: the bifurcation diagram ``Y_c(Delta)`` and the approach to close packing.
 
-Takes the computed data (a :class:`fegran.continuation.ContinuationResult`),
+Takes the computed data (a :class:`fegran.continuation.driver.ContinuationResult`),
 never recomputes; writes one PNG and returns its path.  Stable points are
 filled, unstable points open (stability from the quasi-static growth rates of
-:mod:`fegran.stability2d`); the strip branch is the line ``Y_c = 0``.
+:mod:`fegran.steady.stability`); the strip branch is the line ``Y_c = 0``.
 """
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ from typing import Optional, Union
 
 import numpy as np
 
-from .atomic import save_figure
-from .figures import new_figure
+from fegran.base.atomic import save_figure
+from fegran.figures.base import new_figure
 
 _COLOR = {"strip": "0.35", "+": "C0", "-": "C3"}
 

@@ -33,7 +33,7 @@ import traceback
 from pathlib import Path
 from typing import Callable, Optional
 
-from .errors import ConvergenceError, Interrupted, ParameterError
+from fegran.base.errors import ConvergenceError, Interrupted, ParameterError
 
 log = logging.getLogger("fegran")
 
@@ -434,7 +434,7 @@ def read_mesh_checked(path, comm, name: str = "mesh"):
     import numpy as np
     from mpi4py import MPI
 
-    from .io import read_mesh
+    from fegran.base.io import read_mesh
 
     check_mesh_file(path, name)
     err = None

@@ -1,6 +1,6 @@
 r"""Fourier-Galerkin truncation of the full nonlinear 2D steady problem (F20)-(F60).
 
-An independent check of the weakly nonlinear theory (:mod:`fegran.wnl`) that
+An independent check of the weakly nonlinear theory (:mod:`fegran.wnl.coefficients`) that
 does not use its derivation.  In the box ``[0,1] x [0,Delta]`` with
 ``k = pi/Delta`` the reflection-symmetric steady states are expanded as
 
@@ -41,7 +41,7 @@ from scratch at every iterate, the grid values of ``z`` are carried along and
 advanced with every Newton increment ``dpsi`` by solving
 ``∫_{z_old}^{z_new} F(s) ds = dpsi`` (Gauss-Legendre in ``log(z-1)``), which is
 exact to round-off; :meth:`FourierGalerkin.psi_consistency` checks it against
-:meth:`fegran.constitutive.CRSet.psi`.
+:meth:`fegran.constitutive.relations.CRSet.psi`.
 """
 from __future__ import annotations
 
@@ -51,8 +51,8 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
-from .constitutive import CRSet, get_crs
-from .errors import ConvergenceError, ParameterError, require_positive
+from fegran.constitutive.relations import CRSet, get_crs
+from fegran.base.errors import ConvergenceError, ParameterError, require_positive
 
 # ---------------------------------------------------------------------------
 # Chebyshev collocation on [0, 1]
@@ -292,14 +292,14 @@ class FourierGalerkin:
     def solve_strip(self, z_guess: Optional[np.ndarray] = None) -> FGSolution:
         """The strip state (all n >= 1 modes zero): Chebyshev collocation of (F20)-(F60) in 1D.
 
-        The initial guess is the shooting solution (:func:`fegran.strip.shoot`)
+        The initial guess is the shooting solution (:func:`fegran.strip.shooting.shoot`)
         unless ``z_guess`` (values at the nodes) is given; the converged answer
         depends only on the collocation equations.
         """
         if self._strip is not None and z_guess is None:
             return self._strip
         if z_guess is None:
-            from .strip import shoot
+            from fegran.strip.shooting import shoot
             st = shoot(self.L, self.f, self.crs)
             z_guess, lam = st.Z_at(self.x), st.lam
         else:

@@ -27,7 +27,7 @@ from typing import Callable, Dict, List, Optional
 
 import numpy as np
 
-from .jsonutil import jsonable as _to_json, write_json_atomic, write_text_atomic
+from fegran.base.jsonutil import jsonable as _to_json, write_json_atomic, write_text_atomic
 
 log = logging.getLogger("fegran")
 
@@ -78,9 +78,9 @@ class Stage:
 # ---------------------------------------------------------------------------
 def stage_marginal(ctx: Context) -> dict:
     """Fig. 1 (left): Delta_c(f), (f1, f2), Delta_c at f = 0.0378, the matched f*, both CR sets."""
-    from .constitutive import get_crs
-    from .figures import marginal_curve_png
-    from .stability import delta_c_crossings, marginal_curve, solve_stability
+    from fegran.constitutive.relations import get_crs
+    from fegran.figures.base import marginal_curve_png
+    from fegran.strip.stability import delta_c_crossings, marginal_curve, solve_stability
 
     out = {}
     for name in ("grossman", "jr"):
@@ -103,9 +103,9 @@ def stage_wnl(ctx: Context) -> dict:
     The supercritical matched point ``f_star`` (B > 0 there) is the one the
     later stages use; it is selected here from fegran's own numbers.
     """
-    from .constitutive import get_crs
-    from .figures import plot_wnl_curve
-    from .wnl import B_curve, wnl_coefficients
+    from fegran.constitutive.relations import get_crs
+    from fegran.figures.base import plot_wnl_curve
+    from fegran.wnl.coefficients import B_curve, wnl_coefficients
 
     out = {}
     for name in ("grossman", "jr"):
@@ -166,14 +166,14 @@ def stage_steady(ctx: Context) -> dict:
     paper's (L, f) with the Grossman CRs the strip is stable: the 2D solve
     from strip + mode at Delta = 3 falls back to the strip, which is reported.
     """
-    from .constitutive import get_crs
-    from .continuation import DeltaContinuation
-    from .figures import plot_bifurcation_curve
-    from .figures_fields import density_png
-    from .io import write_state
-    from .problem2d import SteadyProblem
-    from .solver import SteadySolver
-    from .stability2d import LinearStability
+    from fegran.constitutive.relations import get_crs
+    from fegran.continuation.driver import DeltaContinuation
+    from fegran.figures.base import plot_bifurcation_curve
+    from fegran.figures.fields import density_png
+    from fegran.base.io import write_state
+    from fegran.steady.problem import SteadyProblem
+    from fegran.steady.solver import SteadySolver
+    from fegran.steady.stability import LinearStability
 
     nx, ny = int(ctx.settings["nx"]), int(ctx.settings["ny"])
     out = {"cases": {}}
@@ -242,7 +242,7 @@ def stage_steady(ctx: Context) -> dict:
 def stage_fig3(ctx: Context) -> dict:
     """Fig. 3: Yc(Delta) from MT420 (line), the 2D continuation (points) and the final states of
     the time-dependent runs (squares, when that stage exists), for each supercritical case."""
-    from .figures import plot_bifurcation_curve
+    from fegran.figures.base import plot_bifurcation_curve
 
     out = {}
     for key, case in ctx.results["steady"]["cases"].items():
@@ -282,10 +282,10 @@ D_EVOLVE = 1.0e4
 def _evolve_run(ctx: Context, case: dict, delta: float, nx: int, t_end: float, seed: int, tag: str,
                 snapshot_every: int = 0, D: float = D_EVOLVE, noise: float = 0.05) -> dict:
     """One time-dependent run from the strip density plus seeded noise (the paper's initial state)."""
-    from .constitutive import get_crs
-    from .evolve import EvolveConfig, Evolution, Runner
-    from .figures_evolve import snapshot_title
-    from .figures_fields import density_png
+    from fegran.constitutive.relations import get_crs
+    from fegran.evolve.runner import EvolveConfig, Evolution, Runner
+    from fegran.figures.evolution import snapshot_title
+    from fegran.figures.fields import density_png
 
     crs = get_crs(case["crs"])
     L = crs.convert_L(L_PAPER)
@@ -335,7 +335,7 @@ def stage_coarsening(ctx: Context) -> dict:
     """
     import json as _json
 
-    from .figures_evolve import series_png, snapshot_panel
+    from fegran.figures.evolution import series_png, snapshot_panel
 
     m = ctx.results["marginal"]["grossman"]
     f = 0.030

@@ -26,7 +26,7 @@ is the second-order change of the multiplier ``lam`` (W9).  The centre of mass
 Two independent numerical routes:
 
 * ``method="ivp"`` (the paper's): the critical ``sigma_min`` by Pruefer-angle
-  shooting (``fegran.stability.sigma_min(method="shooting")``; the Sturm
+  shooting (``fegran.strip.stability.sigma_min(method="shooting")``; the Sturm
   count makes it the *lowest* eigenvalue), then one DOP853
   integration (rtol 1e-12) of the strip ODE together with the fundamental
   solutions ``Y_0 = Y, Y_1`` (F370, F380), the homogeneous and particular
@@ -34,7 +34,7 @@ Two independent numerical routes:
   states; ``phi_0`` from (F260), ``phi_2`` from (F250), ``C`` from the
   Wronskian form (F350)/(F360).
 * ``method="chebyshev"``: Chebyshev collocation of the same boundary-value
-  problems on [0, 1] (strip by Newton, :mod:`fegran.fourier1d`), the
+  problems on [0, 1] (strip by Newton, :mod:`fegran.strip.fourier`), the
   eigenproblem by elimination of boundary values, ``(phi_0, mu_2)`` from one
   bordered system (the multiplier formulation of (F40), mass row (F260)),
   ``phi_2`` from its Robin problem, and ``C`` from the discrete Fredholm
@@ -42,7 +42,7 @@ Two independent numerical routes:
   ``k_c`` applied to the ``O(A^3)`` right-hand side.
 
 A third, derivation-free check is the Fourier-Galerkin branch of the full
-nonlinear problem (:mod:`fegran.fourier1d`, :func:`galerkin_check`).
+nonlinear problem (:mod:`fegran.strip.fourier`, :func:`galerkin_check`).
 """
 from __future__ import annotations
 
@@ -55,11 +55,11 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from .constitutive import CRSet, get_crs
-from .errors import ConvergenceError, ParameterError, require_positive
-from .fourier1d import N_X_DEFAULT, FourierGalerkin, chebyshev_eigen, fit_bifurcation
-from .stability import instability_interval, sigma_min
-from .strip import check_f, shoot
+from fegran.constitutive.relations import CRSet, get_crs
+from fegran.base.errors import ConvergenceError, ParameterError, require_positive
+from fegran.strip.fourier import N_X_DEFAULT, FourierGalerkin, chebyshev_eigen, fit_bifurcation
+from fegran.strip.stability import instability_interval, sigma_min
+from fegran.strip.shooting import check_f, shoot
 
 RTOL = 1e-12
 ATOL = 1e-15
@@ -348,7 +348,7 @@ def sign_change_points(L: float, crs: Optional[CRSet] = None, n: int = 21, metho
 
 
 def require_interval(L: float, crs: CRSet, n_x: int = N_X_DEFAULT) -> Tuple[float, float]:
-    """The instability interval by collocation (:func:`fegran.stability.instability_interval`);
+    """The instability interval by collocation (:func:`fegran.strip.stability.instability_interval`);
     :class:`ParameterError` on ``L`` when there is none (no WNL curve exists)."""
     iv = instability_interval(L, crs, method="chebyshev", n_x=n_x)
     if iv is None:

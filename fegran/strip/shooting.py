@@ -12,7 +12,7 @@ Two independent methods:
   ``log(z0 - 1)`` so that ``∫ 1/Z = f``.
 * :func:`solve_strip_fe` -- dolfinx finite elements on an interval graded
   toward x = 0, unknowns ``z`` and the multiplier ``lam`` (docs/model.md), Newton
-  (module :mod:`fegran.strip_fe`).
+  (module :mod:`fegran.strip.fe`).
 
 Feasible area fractions: ``0 < f < f_max(L)``, where ``f_max`` is the limit
 ``z(0) -> 1`` (the cluster touches close packing at the wall x = 0).
@@ -28,8 +28,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from .constitutive import CRSet, get_crs
-from .errors import ParameterError, require_positive
+from fegran.constitutive.relations import CRSet, get_crs
+from fegran.base.errors import ParameterError, require_positive
 
 RTOL = 1e-12
 ATOL = 1e-14

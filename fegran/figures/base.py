@@ -20,7 +20,7 @@ Figures:
 * :func:`plot_bifurcation_curve` -- Fig. 3: the MT420 line ``|Y_c|(Delta)``
   with computed points.
 
-Field pictures (pyvista) are in :mod:`fegran.figures_fields`.
+Field pictures (pyvista) are in :mod:`fegran.figures.fields`.
 """
 from __future__ import annotations
 
@@ -34,7 +34,7 @@ from typing import Iterable, Optional, Sequence, Union
 import numpy as np
 from matplotlib.patches import Patch
 
-from .atomic import save_figure
+from fegran.base.atomic import save_figure
 
 #: the paper's showcase area fraction (vertical line in its Fig. 1)
 F_PAPER = 0.0378
@@ -78,7 +78,7 @@ def new_figure(nrows: int = 1, ncols: int = 1, **kw):
 
 
 def _savefig_atomic(fig, path: PathLike, dpi: int = 150) -> str:
-    """Write the PNG atomically (:func:`fegran.atomic.save_figure`)."""
+    """Write the PNG atomically (:func:`fegran.base.atomic.save_figure`)."""
     return str(save_figure(fig, os.path.abspath(os.fspath(path)), dpi=dpi))
 
 
@@ -88,7 +88,7 @@ def marginal_curve_png(curve, path: PathLike, f_mark: Optional[float] = F_PAPER,
                        dpi: int = 150) -> Path:
     """``Delta_c(f) = pi/k_c(f)`` on the instability interval (the left curve of the paper's Fig. 1).
 
-    ``curve`` is a :class:`fegran.stability.MarginalCurve`.  The region above
+    ``curve`` is a :class:`fegran.strip.stability.MarginalCurve`.  The region above
     the curve (boxes with ``Delta > Delta_c``, where the strip state is
     unstable) is shaded.  The ends ``f1, f2`` (where ``k_c = 0`` and
     ``Delta_c`` diverges) are dashed lines, ``f_mark`` (default the paper's
@@ -145,7 +145,7 @@ def plot_wnl_curve(curve, path: PathLike, f_mark: float = F_PAPER,
                    delta_star: float = PAPER_DELTA_C) -> str:
     """The paper's Fig. 1: ``Delta_c(f)`` (top, log axis) and ``B(f)`` (bottom) on a shared f axis.
 
-    ``curve``: a :class:`fegran.wnl.WNLCurve` or its ``as_dict()``.  Shades
+    ``curve``: a :class:`fegran.wnl.coefficients.WNLCurve` or its ``as_dict()``.  Shades
     the supercritical intervals (``B > 0``, green), marks the zeros of B (red
     dots: sub/supercritical boundaries), the matched ``f*``
     (``Delta_c = delta_star``) if given, and ``f = f_mark`` by a dash-dot
@@ -211,7 +211,7 @@ def plot_bifurcation_curve(delta_c: float, yc_coefficient: float, path: PathLike
                            f: Optional[float] = None, crs: Optional[str] = None) -> str:
     """The paper's Fig. 3: MT420 ``|Y_c| = 2/(pi^2 B^(1/2)) (Delta/Delta_c - 1)^(1/2)`` (line) with points.
 
-    ``yc_coefficient`` is ``2/(pi^2 B^(1/2))`` (:attr:`fegran.wnl.WNLResult.yc_coefficient`).
+    ``yc_coefficient`` is ``2/(pi^2 B^(1/2))`` (:attr:`fegran.wnl.coefficients.WNLResult.yc_coefficient`).
     ``delta, yc`` (open squares, ``label``, as the paper's simulations) and
     ``series`` (a list of ``(delta, yc, label)`` or ``(delta, yc, label,
     stable)``, other markers) are computed points; ``|Y_c|`` is drawn (the

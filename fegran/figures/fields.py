@@ -4,13 +4,13 @@ pyvista renders the finite-element field off-screen (:func:`render_field`,
 exactly the box, no text); matplotlib frames it with axes, colour bar, the
 driving wall and the title (:func:`density_figure`).  VTK draws no text:
 its text layout aborts (``std::bad_alloc``) in a process where pyvista was
-imported after dolfinx without :func:`fegran._dolfinx_compat.import_pyvista`,
+imported after dolfinx without :func:`fegran.base.dolfinx_compat.import_pyvista`,
 and matplotlib's axes and colour bars are the ones physicists read anyway.
 
 One set of conventions for every field picture of fegran (demos, report):
 
 * the **physical** box ``[0,1] x [0,Delta]`` (lengths in units of ``L_x``;
-  the solvers of :mod:`fegran.problem2d` work on the reference square,
+  the solvers of :mod:`fegran.steady.problem` work on the reference square,
   ``y = Delta*eta`` is applied here), x to the right, y up, equal scales;
 * the colour is the density ``n/n_c = 1/z`` (``n_c`` = hexagonal close
   packing, so 1 is close-packed), colour map :data:`CMAP`, linear scale, a
@@ -24,14 +24,14 @@ One set of conventions for every field picture of fegran (demos, report):
 
 Inputs, all duck-typed (:func:`density_grid`):
 
-* a steady problem (:class:`fegran.problem2d.SteadyProblem`: ``z, delta,
-  mesh, comm``), z interpolated to P1 as :func:`fegran.io.write_state` does;
-* a time-dependent run (:class:`fegran.evolve.Evolution`: ``V0, map_n,
+* a steady problem (:class:`fegran.steady.problem.SteadyProblem`: ``z, delta,
+  mesh, comm``), z interpolated to P1 as :func:`fegran.base.io.write_state` does;
+* a time-dependent run (:class:`fegran.evolve.runner.Evolution`: ``V0, map_n,
   u_n, cfg``), optionally with another dof array (a saved snapshot);
-* the output of :func:`fegran.io.read_fields` ``(points, triangles, data)``
-  or the path of an XDMF file written by :func:`fegran.io.write_state`;
+* the output of :func:`fegran.base.io.read_fields` ``(points, triangles, data)``
+  or the path of an XDMF file written by :func:`fegran.base.io.write_state`;
 * a pyvista grid read from fegran's VTK output (``pyvista.read`` of a file of
-  :func:`fegran.io.write_vtk` or a piece of a :class:`fegran.io.VTKSeries`),
+  :func:`fegran.base.io.write_vtk` or a piece of a :class:`fegran.base.io.VTKSeries`),
   or the path of such a ``.vtu``/``.pvtu`` file (not collective).
 
 Under MPI the local pieces are gathered on rank 0, which renders; the
@@ -45,8 +45,8 @@ from typing import List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
-from . import _dolfinx_compat as compat
-from .atomic import atomic_path, save_figure
+from fegran.base import dolfinx_compat as compat
+from fegran.base.atomic import atomic_path, save_figure
 
 PathLike = Union[str, os.PathLike]
 
@@ -67,12 +67,12 @@ def _local_p1_density(obj, u_array: Optional[np.ndarray] = None) -> Tuple[np.nda
     """``(triangles, points on the physical box, n values, Delta)`` of this rank's part of a dolfinx object."""
     import dolfinx.fem
 
-    if hasattr(obj, "map_n") and hasattr(obj, "V0"):          # fegran.evolve.Evolution
+    if hasattr(obj, "map_n") and hasattr(obj, "V0"):          # fegran.evolve.runner.Evolution
         V = obj.V0
         arr = obj.u_n.x.array if u_array is None else u_array
         n = np.asarray(arr[obj.map_n], dtype=float)
         delta, physical = float(obj.cfg.delta), True
-    elif hasattr(obj, "z") and hasattr(obj, "delta"):          # fegran.problem2d.SteadyProblem
+    elif hasattr(obj, "z") and hasattr(obj, "delta"):          # fegran.steady.problem.SteadyProblem
         V = compat.function_space(obj.mesh, 1)
         z1 = dolfinx.fem.Function(V)
         z1.interpolate(obj.z)
@@ -107,7 +107,7 @@ def density_grid(obj, u_array: Optional[np.ndarray] = None):
         if Path(obj).suffix in (".vtu", ".pvtu"):
             obj = pyvista.read(str(obj))
         else:
-            from .io import read_fields
+            from fegran.base.io import read_fields
 
             obj = read_fields(obj)
     if isinstance(obj, pyvista.MultiBlock):                   # a time of a .pvd series: its one block
@@ -159,7 +159,7 @@ def render_field(grid, delta: float, clim: Sequence[float], px_per_unit: int = 5
     wall label and the title are added by matplotlib (:func:`density_figure`).
     That keeps VTK's text layout, which aborts with ``std::bad_alloc`` when
     pyvista was imported normally after dolfinx (see
-    :func:`fegran._dolfinx_compat.import_pyvista`), out of the picture.
+    :func:`fegran.base.dolfinx_compat.import_pyvista`), out of the picture.
     """
     pyvista = compat.import_pyvista()
 
@@ -240,7 +240,7 @@ def density_figure(grid, delta: float, title: str, clim: Optional[Sequence[float
     ``img``: a rendering of :func:`render_field` to reuse.  Returns the
     figure (the caller saves and closes it).
     """
-    from .figures import new_figure
+    from fegran.figures.base import new_figure
 
     clim = _clim(grid, clim)
     if img is None:
@@ -255,7 +255,7 @@ def density_figure(grid, delta: float, title: str, clim: Optional[Sequence[float
 
 
 def _save(fig, path: Path, dpi: int = 130) -> Path:
-    """Save atomically (:func:`fegran.atomic.save_figure`; a reader never sees half a PNG)."""
+    """Save atomically (:func:`fegran.base.atomic.save_figure`; a reader never sees half a PNG)."""
     return save_figure(fig, path, dpi=dpi)
 
 
@@ -317,7 +317,7 @@ def density_animation(grids: Sequence, delta: float, path_stem: PathLike, titles
     overall title.  Returns ``{"movie": path or None, "format": ...,
     "strip": path, "frames": n, "clim": [lo, hi]}``.
     """
-    from .figures import new_figure
+    from fegran.figures.base import new_figure
 
     if not grids:
         raise ValueError("no frames")

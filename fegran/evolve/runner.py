@@ -61,7 +61,7 @@ With these CRs nothing in (1)-(2) stops a cooling cluster: at fixed ``p``,
 ``T = p t(z) -> 0`` as ``z -> 1`` and the loss ``Q ~ (z-1)^{1/2}`` empties the
 internal energy ``E ~ (z-1)`` in *finite* time, so a node reaches ``nt = 1``
 (the steady problem has close-packed dead cores ``z = 1`` there, see
-:mod:`fegran.solver`).  The safeguard is a jamming (contact) pressure added to
+:mod:`fegran.steady.solver`).  The safeguard is a jamming (contact) pressure added to
 the driving pressure, ``v = -D grad(p + q)/nt``,
 
 .. math::  q = P_j\,s^2,\quad s = \frac{(nt - nt_{jam})_+}{1 - nt},\qquad P_j = 1/(\mathcal{L}\lambda_{strip}),
@@ -121,7 +121,7 @@ limited by the Newton iteration count.
 
 Diagnostics: ``Yc`` (paper's eq. cmass, ``y`` from the box middle), the
 number of clusters (peaks of the column density ``rho(y) = ∫ n dx``,
-:func:`fegran.clusters.count_clusters`), ``z_min``.
+:func:`fegran.base.clusters.count_clusters`), ``z_min``.
 """
 from __future__ import annotations
 
@@ -144,15 +144,15 @@ import dolfinx.fem.petsc
 import dolfinx.io
 import dolfinx.mesh
 
-from . import _dolfinx_compat as compat
-from .atomic import atomic_path
-from .clusters import PROMINENCE, count_clusters
-from .constitutive import CRSet, get_crs
-from .errors import ConvergenceError, ParameterError, require_positive
-from .jsonutil import dumps, write_text_atomic
-from .mesh import DRIVING_WALL, driving_wall_tags, graded_box
-from .petsc_options import Options
-from .strip import StripState, check_f, shoot
+from fegran.base import dolfinx_compat as compat
+from fegran.base.atomic import atomic_path
+from fegran.base.clusters import PROMINENCE, count_clusters
+from fegran.constitutive.relations import CRSet, get_crs
+from fegran.base.errors import ConvergenceError, ParameterError, require_positive
+from fegran.base.jsonutil import dumps, write_text_atomic
+from fegran.base.mesh import DRIVING_WALL, driving_wall_tags, graded_box
+from fegran.base.petsc_options import Options
+from fegran.strip.shooting import StripState, check_f, shoot
 
 log = logging.getLogger("fegran.evolve")
 
@@ -180,7 +180,7 @@ class EvolveConfig:
     beta: float = 3.0            #: grading of the x-cells (mesh.grade)
     theta: float = 1.0           #: 1 = backward Euler, 0.5 = Crank-Nicolson
     D: float = 1.0               #: friction mobility (steady states do not depend on it)
-    init: str = "strip"          #: "strip" (1/Z(x) of fegran.strip.shoot) or "uniform" (nt = f)
+    init: str = "strip"          #: "strip" (1/Z(x) of fegran.strip.shooting.shoot) or "uniform" (nt = f)
     noise: float = 1e-2          #: RMS relative amplitude of the initial noise (noise_field)
     seed: int = 0                #: noise seed
     dt0: float = 1e-4            #: first time step
@@ -442,7 +442,7 @@ class Evolution:
         snes = PETSc.SNES().create(self.comm)
         snes.setFunction(self._problem.F, self._b)
         snes.setJacobian(self._problem.J, self._A)
-        # fegran's one options convention (fegran.petsc_options) under the prefix fegran_evolve_;
+        # fegran's one options convention (fegran.base.petsc_options) under the prefix fegran_evolve_;
         # the line search is "basic" because the step length is set by the safeguard below.
         lu = "mumps" if PETSc.Sys.hasExternalPackage("mumps") else "petsc"
         self.petsc = Options("fegran_evolve_", {"snes_type": "newtonls", "snes_linesearch_type": "basic",
@@ -610,7 +610,7 @@ class Evolution:
     def set_initial_state(self) -> None:
         """Density ``nt0 (1 + noise xi)`` scaled to the discrete mass ``f Delta``, uniform ``p``.
 
-        ``nt0 = 1/Z(x)`` of :func:`fegran.strip.shoot` (``init="strip"``) or ``f``
+        ``nt0 = 1/Z(x)`` of :func:`fegran.strip.shooting.shoot` (``init="strip"``) or ``f``
         (``"uniform"``, the paper's "zero mode"); the pressure starts at the
         strip's ``1/(L lam)``, so a strip start is the continuous steady state
         plus the noise.
@@ -926,11 +926,11 @@ class Runner:
         self._T_out = dolfinx.fem.Function(self.evo.V0, name="temperature")
         self._xdmf = dolfinx.io.XDMFFile(self.comm, str(self.out / "density.xdmf"), "w")
         self._xdmf.write_mesh(self.evo.msh)
-        if self.vtk:            # the same snapshots as a .pvd series (fegran.io.VTKSeries), rebuilt like the XDMF
-            from .io import VTKSeries
+        if self.vtk:            # the same snapshots as a .pvd series (fegran.base.io.VTKSeries), rebuilt like the XDMF
+            from fegran.base.io import VTKSeries
             self._vtk = VTKSeries(self.out / "density.pvd", self.comm, pieces_dir=self.out / "vtk")
         else:
-            from .io import remove_vtk_series
+            from fegran.base.io import remove_vtk_series
             remove_vtk_series(self.out / "density.pvd", self.comm, pieces_dir=self.out / "vtk")
         if rebuild:             # resume: rewrite the time series from the saved snapshot dofs
             for s in self.snapshots:

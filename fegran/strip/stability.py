@@ -29,13 +29,13 @@ smallest ones.
 One API, three independent methods: :func:`sigma_min` (and
 :func:`instability_interval`, :func:`marginal_curve`, :func:`delta_c_crossings`)
 take ``method="fe"`` (the default, above), ``"chebyshev"`` (collocation,
-:mod:`fegran.fourier1d`; fast, used for the WNL curves) or ``"shooting"``
+:mod:`fegran.strip.fourier`; fast, used for the WNL curves) or ``"shooting"``
 (Pruefer angle of the initial-value problem, root in ``sigma``; the WNL
 route (a)).  They agree to 1e-8 or better at L = 1.25e4 (``tests/test_stability.py``).
 
 Error contract (every function here): bad input (``L``, ``f`` outside
-``(0, f_max(L))``, ``method``) raises :class:`~fegran.errors.ParameterError`;
-a solver that fails raises :class:`~fegran.errors.ConvergenceError`.  Numbers
+``(0, f_max(L))``, ``method``) raises :class:`~fegran.base.errors.ParameterError`;
+a solver that fails raises :class:`~fegran.base.errors.ConvergenceError`.  Numbers
 are never NaN: ``sigma_min`` is a finite float, ``instability_interval`` is
 ``(f1, f2)`` or ``None`` (the strip is stable at every f), and
 ``delta_c_crossings`` is a (possibly empty) list.
@@ -64,11 +64,11 @@ from slepc4py import SLEPc
 import dolfinx.fem
 import dolfinx.fem.petsc
 
-from .constitutive import CRSet, get_crs
-from .errors import ConvergenceError, ParameterError, require_positive
-from .fourier1d import N_X_DEFAULT, FourierGalerkin
-from .strip import StripState, check_f, f_max, shoot
-from .strip_fe import FEStripState, dof_at, strip_discretisation
+from fegran.constitutive.relations import CRSet, get_crs
+from fegran.base.errors import ConvergenceError, ParameterError, require_positive
+from fegran.strip.fourier import N_X_DEFAULT, FourierGalerkin
+from fegran.strip.shooting import StripState, check_f, f_max, shoot
+from fegran.strip.fe import FEStripState, dof_at, strip_discretisation
 
 log = logging.getLogger("fegran")
 
@@ -111,7 +111,7 @@ class StabilityResult:
 
     def Y_at(self, x) -> np.ndarray:
         """The normalised eigenfunction ``Y(x)`` (``Y(0) = 1``, F140) at points in [0, 1]."""
-        from ._dolfinx_compat import eval_at_points
+        from fegran.base.dolfinx_compat import eval_at_points
 
         x = np.atleast_1d(np.asarray(x, dtype=float))
         pts = np.zeros((x.size, 3))
@@ -238,8 +238,8 @@ def solve_stability(L: float, f: float, crs: Optional[CRSet] = None, state: Opti
                     cells: int = 200, degree: int = 2, grading: float = 3.0, nev: int = 3) -> StabilityResult:
     """Marginal stability (F130)-(F150) of the strip state at ``(L, f)`` by FE + SLEPc.
 
-    ``state``: the strip state to linearise about (default: :func:`~fegran.strip.shoot`,
-    interpolated into the FE space; an :class:`~fegran.strip_fe.FEStripState` on
+    ``state``: the strip state to linearise about (default: :func:`~fegran.strip.shooting.shoot`,
+    interpolated into the FE space; an :class:`~fegran.strip.fe.FEStripState` on
     the same space is used as it is).  P``degree`` on ``cells`` cells graded toward x = 0.
     """
     crs = crs or get_crs()
@@ -305,7 +305,7 @@ def _sigma_shooting(L: float, f: float, crs: CRSet, state: Optional[StripState] 
 
 
 def _sigma_chebyshev(L: float, f: float, crs: CRSet, n_x: int = N_X_DEFAULT) -> Tuple[float, float]:
-    """Smallest eigenvalue of (F130)-(F150) by Chebyshev collocation (:mod:`fegran.fourier1d`); ``(sigma, noise)``.
+    """Smallest eigenvalue of (F130)-(F150) by Chebyshev collocation (:mod:`fegran.strip.fourier`); ``(sigma, noise)``.
 
     The round-off floor is estimated as for the FE solver: ``0.01 eps max|D2|``.
     """
@@ -363,7 +363,7 @@ def sigma_min(L: float, f: float, crs: Optional[CRSet] = None, method: str = "fe
     """``sigma_min(f)`` of (F130)-(F150) by ``method`` = ``"fe"`` (default), ``"chebyshev"`` or ``"shooting"``.
 
     ``state``: the strip state to linearise about (``fe`` and ``shooting``;
-    default :func:`~fegran.strip.shoot`).  Always a finite float; raises
+    default :func:`~fegran.strip.shooting.shoot`).  Always a finite float; raises
     :class:`ParameterError` for bad input and :class:`ConvergenceError` when
     the method fails.
     """

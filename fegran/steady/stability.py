@@ -9,7 +9,7 @@ where the bordered Newton matrix of the steady problem,
            \qquad\text{(F20-F40 linearised; F60 row)}
 
 is singular, i.e. the steady bifurcations and folds that
-:mod:`fegran.continuation` meets (an eigenvalue crossing zero does not depend
+:mod:`fegran.continuation.driver` meets (an eigenvalue crossing zero does not depend
 on the mass matrix).  They differ in what a nonzero ``sigma`` means.
 
 ``metric="psi"`` -- the paper's operator (F130) in 2D
@@ -32,7 +32,7 @@ on the mass matrix).  They differ in what a nonzero ``sigma`` means.
     for the 1D/2D comparison and for locating crossings, not for stability.
 
 ``metric="quasistatic"`` (default) -- growth rates of the friction-dominated model
-    The time-dependent model of ``docs/model.md`` (the one :mod:`fegran.evolve`
+    The time-dependent model of ``docs/model.md`` (the one :mod:`fegran.evolve.runner`
     integrates) in the limit of fast pressure equilibration, ``D -> inf``:
     the pressure is uniform, ``p = P(t)``, ``T = P t(z)``, the velocity is a
     potential flow ``v = z grad(phi)`` (``phi = -D delta p``), and
@@ -64,12 +64,12 @@ on the mass matrix).  They differ in what a nonzero ``sigma`` means.
     ``chi = 1`` is mass conservation; the explicit mass row in Q5 removes the
     neutral "change the mass" mode (the strip family in f).  At ``s = 0``
     (Q3)-(Q5) reduce to ``K``.  We report ``sigma = -s`` in the time unit of
-    :mod:`fegran.evolve` (heat-diffusion time): ``sigma > 0`` decays.  The
+    :mod:`fegran.evolve.runner` (heat-diffusion time): ``sigma > 0`` decays.  The
     state is *stable* when every eigenvalue found has ``Re sigma > 0``.  On
     the strip this pencil is stable below ``Delta_c`` (the k = 0 modes
     included) and has one more unstable real eigenvalue for each lateral mode
     that fits, ``Delta > j Delta_c``.  Checked against the time-dependent
-    code itself (tests): the growth rate of ``Yc`` in :mod:`fegran.evolve`
+    code itself (tests): the growth rate of ``Yc`` in :mod:`fegran.evolve.runner`
     tends to ``-sigma`` as ``D`` grows, roughly like ``D/(D + D_0)``.  Real
     crossings (the sign changes that matter at steady bifurcations) do not
     depend on D; a complex pair crossing (Hopf) at finite D is not covered.
@@ -103,10 +103,10 @@ from slepc4py import SLEPc
 import dolfinx.fem
 import dolfinx.fem.petsc
 
-from .constitutive import CLOSE_PACKED_TOL
-from .errors import ConvergenceError, ParameterError
-from .mesh import physical_grad
-from .petsc_options import Options
+from fegran.constitutive.relations import CLOSE_PACKED_TOL
+from fegran.base.errors import ConvergenceError, ParameterError
+from fegran.base.mesh import physical_grad
+from fegran.base.petsc_options import Options
 
 log = logging.getLogger("fegran")
 
@@ -161,7 +161,7 @@ class Reflection:
 
 
 def physical_calculus(problem):
-    """``(grad, dx, Delta)`` on the reference square, ``y = Delta eta`` (see :mod:`fegran.problem2d`).
+    """``(grad, dx, Delta)`` on the reference square, ``y = Delta eta`` (see :mod:`fegran.steady.problem`).
 
     Physical integrals are ``integrand * Delta * dx`` (``dxdy = Delta dx deta``).
     """
@@ -304,7 +304,7 @@ class LinearStability:
     Parameters
     ----------
     problem
-        A :class:`~fegran.problem2d.SteadyProblem` (or any object with its
+        A :class:`~fegran.steady.problem.SteadyProblem` (or any object with its
         interface: ``V, z, mesh, comm, crs, var, lam, delta, L, z_guard`` and
         the compiled ``J_zz_form, J_zlam_form, J_lamz_form``).  Forms are
         built once; each :meth:`solve` reassembles at the current state.

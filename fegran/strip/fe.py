@@ -2,7 +2,7 @@ r"""The strip state by dolfinx finite elements on a 1D mesh graded toward x = 0.
 
 The y-independent solution of (energy2)/(F20) with (F30), (F40) and the mass
 constraint (F60), written as in ``docs/model.md``: unknowns ``z`` (Lagrange P1 or P2
-on :func:`fegran.mesh.graded_interval`) and the scalar multiplier ``lam`` of
+on :func:`fegran.base.mesh.graded_interval`) and the scalar multiplier ``lam`` of
 (F40), with the weak form
 
 .. math::
@@ -42,15 +42,15 @@ import dolfinx.fem
 import dolfinx.fem.petsc
 import dolfinx.mesh
 
-from ._dolfinx_compat import eval_at_points, function_space, locate_dofs_geometrical
-from .constitutive import CRSet, get_crs
-from .errors import ConvergenceError, require_positive
-from .mesh import DRIVING_WALL, driving_wall_tags, graded_interval
-from .strip import StripState, check_f, f_max, shoot
+from fegran.base.dolfinx_compat import eval_at_points, function_space, locate_dofs_geometrical
+from fegran.constitutive.relations import CRSet, get_crs
+from fegran.base.errors import ConvergenceError, require_positive
+from fegran.base.mesh import DRIVING_WALL, driving_wall_tags, graded_interval
+from fegran.strip.shooting import StripState, check_f, f_max, shoot
 
 @dataclass
 class FEStripState(StripState):
-    """A :class:`~fegran.strip.StripState` computed by finite elements (``method="fe"``).
+    """A :class:`~fegran.strip.shooting.StripState` computed by finite elements (``method="fe"``).
 
     ``x, Z`` are the dof coordinates and values (sorted in x); :meth:`Z_at`
     evaluates the finite-element function itself.
@@ -100,7 +100,7 @@ class StripFESolver:
     """Forms and bordered Newton on one graded mesh; reusable for many ``(L, f)``.
 
     Parameters: ``crs`` (CR set), ``cells`` (number of cells), Lagrange ``degree`` (1, 2, 3),
-    mesh ``grading`` (see :func:`fegran.mesh.grade`), ``quadrature_degree``
+    mesh ``grading`` (see :func:`fegran.base.mesh.grade`), ``quadrature_degree``
     (default ``2 degree + 2``: F, Q, H are not polynomials).
     """
 
@@ -211,7 +211,7 @@ class StripFESolver:
         """Newton for ``(z_h, lam)`` at ``(L, f)``.
 
         ``initial``: a :class:`StripState` (any method, any mesh), ``"shooting"``
-        (default: :func:`fegran.strip.shoot` at the same ``(L, f)``) or
+        (default: :func:`fegran.strip.shooting.shoot` at the same ``(L, f)``) or
         ``"guess"`` (:meth:`_set_simple_guess`, damped Newton).  Converged when
         the relative Newton step in ``z`` and ``lam`` is below ``rtol``.
         Raises :class:`ConvergenceError` (never returns an unconverged state).
@@ -277,7 +277,7 @@ class StripFESolver:
 
 
 def errors_against(fe: FEStripState, ref: StripState, extra_degree: int = 3) -> dict:
-    """Errors of the FE strip state against a reference (normally :func:`~fegran.strip.shoot`).
+    """Errors of the FE strip state against a reference (normally :func:`~fegran.strip.shooting.shoot`).
 
     ``L2``: ``||z_h - Z||_{L2(0,1)}``, with ``Z`` interpolated into P(``degree +
     extra_degree``) on the same mesh (its own error is of higher order);

@@ -3,7 +3,7 @@
 The map ``x = g(s) = (exp(beta s) - 1)/(exp(beta) - 1)`` of a uniform ``s`` in
 [0, 1] puts small cells at x = 0 (``beta = 0`` is uniform).  2D boxes are built
 on the reference square ``[0,1] x [0,1]``; the physical ``y = Delta * eta`` is
-applied in the forms (see :mod:`fegran.problem2d`), so continuation in Delta
+applied in the forms (see :mod:`fegran.steady.problem`), so continuation in Delta
 never remeshes.  gmsh sources of the same boxes are in ``meshes/``.
 """
 from __future__ import annotations

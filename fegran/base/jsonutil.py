@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from .atomic import write_text
+from fegran.base.atomic import write_text
 
 
 def jsonable(o: Any) -> Any:
@@ -36,7 +36,7 @@ def dumps(o: Any, **kw) -> str:
 
 
 def write_text_atomic(path: Path, text: str) -> Path:
-    """Serial atomic write (:func:`fegran.atomic.write_text`): a reader never sees half a file."""
+    """Serial atomic write (:func:`fegran.base.atomic.write_text`): a reader never sees half a file."""
     return write_text(path, text)
 
 

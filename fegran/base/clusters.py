@@ -20,8 +20,8 @@ length of the wall at height ``y``; its mean over y is the area fraction f
   symmetry-broken state near the pitchfork (``|Y_c|`` small) is still one
   cluster, which has moved towards one corner.
 
-Used by the time-dependent runs (:mod:`fegran.evolve`, ``n_clusters``) and by
-the continuation (:mod:`fegran.continuation`, ``clusters``).  This module is a
+Used by the time-dependent runs (:mod:`fegran.evolve.runner`, ``n_clusters``) and by
+the continuation (:mod:`fegran.continuation.driver`, ``clusters``).  This module is a
 leaf: numpy and scipy only, no solver.
 """
 from __future__ import annotations
@@ -57,7 +57,7 @@ def column_density(x: np.ndarray, y: np.ndarray, n: np.ndarray, rel_tol: float =
 
     ``x, y, n``: point coordinates and density values (e.g. the dofs of a
     Lagrange space on a mesh with rows of constant y, such as
-    :func:`fegran.mesh.graded_box`).  Each row that spans ``0 <= x <= 1`` is
+    :func:`fegran.base.mesh.graded_box`).  Each row that spans ``0 <= x <= 1`` is
     integrated by the trapezoidal rule; rows that do not are skipped.
     """
     x, y, n = (np.asarray(a, dtype=float).ravel() for a in (x, y, n))

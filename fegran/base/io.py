@@ -49,9 +49,9 @@ from mpi4py import MPI
 import dolfinx.fem
 import dolfinx.io
 
-from ._dolfinx_compat import function_space, xdmf_write_function
-from .atomic import atomic_path, write_text
-from .jsonutil import jsonable as _jsonable
+from fegran.base.dolfinx_compat import function_space, xdmf_write_function
+from fegran.base.atomic import atomic_path, write_text
+from fegran.base.jsonutil import jsonable as _jsonable
 
 PathLike = Union[str, os.PathLike]
 
@@ -179,7 +179,7 @@ def read_fields(path: PathLike) -> Tuple[np.ndarray, np.ndarray, Dict[str, np.nd
 
 # --------------------------------------------------------------------------- VTK
 # VTK XML files written by fegran itself from ``dolfinx.plot``'s mesh data
-# (``_dolfinx_compat.vtk_mesh``: owned cells, local dof numbering; the same in
+# (``dolfinx_compat.vtk_mesh``: owned cells, local dof numbering; the same in
 # dolfinx 0.5 and 0.9).  Why not ``dolfinx.io.VTKFile``: it always writes a
 # ``.pvd`` + ``.pvtu`` + pieces (even serially, so ``pyvista.read`` never sees a
 # plain ``.vtu``), in place (not atomically), the ``.pvd`` only when the file is
@@ -237,7 +237,7 @@ def vtk_piece(functions) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray
     mesh's as it is now (wrap in :func:`physical_geometry` for a steady
     problem's reference square).
     """
-    from ._dolfinx_compat import vtk_mesh
+    from fegran.base.dolfinx_compat import vtk_mesh
 
     V = functions[0].function_space
     for u in functions[1:]:

@@ -73,7 +73,7 @@ def locate_dofs_geometrical(V, marker):
     return dolfinx.fem.locate_dofs_geometrical(V, marker)
 
 
-# -- used by fegran.evolve and fegran.figures_evolve --------------------------
+# -- used by fegran.evolve.runner and fegran.figures.evolution --------------------------
 def mixed_lagrange_space(mesh, n: int, degree: int = 1):
     """Mixed space of ``n`` scalar Lagrange fields of one degree.
 
@@ -97,7 +97,7 @@ def vtk_mesh(V):
     return dolfinx.plot.vtk_mesh(V)
 
 
-# -- used by fegran.solver ----------------------------------------------------
+# -- used by fegran.steady.solver ----------------------------------------------------
 def sparsity_graph(a):
     """Finalised sparsity pattern of the compiled bilinear form ``a``: ``(offsets, columns)``.
 
@@ -114,7 +114,7 @@ def sparsity_graph(a):
     return np.array(offsets), np.array(edges)
 
 
-# -- used by fegran.figures_fields (and any pyvista user) ---------------------
+# -- used by fegran.figures.fields (and any pyvista user) ---------------------
 def import_pyvista():
     """``pyvista`` (off-screen, EGL without a display), imported so that VTK does not bind to dolfinx's C++ symbols.
 
@@ -126,7 +126,7 @@ def import_pyvista():
     axis ticks, titles).  Loading VTK with ``RTLD_DEEPBIND`` makes it prefer
     its own symbols; dolfinx is unaffected.  A pyvista that was already
     imported (normally) by someone else is returned as it is, and then VTK
-    text may still abort: :mod:`fegran.figures_fields` draws no VTK text
+    text may still abort: :mod:`fegran.figures.fields` draws no VTK text
     for that reason (matplotlib frames its renderings).
     """
     import os
@@ -166,7 +166,7 @@ def geometry_dofmap(mesh) -> np.ndarray:
     return np.asarray(dm)
 
 
-# -- used by fegran.problem2d / fegran.solver: the multiplier as a real space ----
+# -- used by fegran.steady.problem / fegran.steady.solver: the multiplier as a real space ----
 def has_real_space() -> bool:
     """Whether :func:`real_function_space` can make a space on this stack."""
     if OLD:

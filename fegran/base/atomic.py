@@ -12,7 +12,7 @@ the format from the suffix (matplotlib, imageio, ``numpy.savez``) work on it.
 * :func:`save_figure` -- matplotlib figures.
 
 An XDMF pair (``name.xdmf`` + ``name.h5``, whose ``.xdmf`` names its ``.h5``)
-is staged in a temporary directory by :mod:`fegran.io` and moved into place
+is staged in a temporary directory by :mod:`fegran.base.io` and moved into place
 with the same rename, ``.h5`` first.
 
 A leaf module: no fegran, dolfinx or matplotlib import.

@@ -30,7 +30,7 @@ tangent of a continuation later.
 
 The class follows defcon's split: it *answers questions* (mesh, space,
 parameters, residual, Jacobian blocks, functionals, initial guess); the
-algorithms that use the answers live elsewhere (:mod:`fegran.solver` solves
+algorithms that use the answers live elsewhere (:mod:`fegran.steady.solver` solves
 the bordered Newton system, the continuation drivers vary the parameters).
 """
 from __future__ import annotations
@@ -47,12 +47,12 @@ from scipy.interpolate import CubicSpline
 import dolfinx.fem
 import dolfinx.mesh
 
-from ._dolfinx_compat import function_space, real_function_space
-from .constitutive import CLOSE_PACKED_TOL, CRSet, get_crs
-from .errors import ParameterError, require_positive
-from .mesh import DRIVING_WALL, driving_wall_tags, graded_box, physical_grad
-from .stability import solve_stability
-from .strip import StripState, check_f, shoot
+from fegran.base.dolfinx_compat import function_space, real_function_space
+from fegran.constitutive.relations import CLOSE_PACKED_TOL, CRSet, get_crs
+from fegran.base.errors import ParameterError, require_positive
+from fegran.base.mesh import DRIVING_WALL, driving_wall_tags, graded_box, physical_grad
+from fegran.strip.stability import solve_stability
+from fegran.strip.shooting import StripState, check_f, shoot
 
 
 @dataclass
@@ -91,7 +91,7 @@ def diff_form(form: ufl.Form, var) -> Optional[ufl.Form]:
 
 
 def critical_mode_shape(problem_or_strip, npts: int = 2001) -> Callable[[np.ndarray], np.ndarray]:
-    r"""``Y(x)`` of the lowest mode of (F130)-(F150), ``Y(0) = 1`` (F140), from :mod:`fegran.stability`.
+    r"""``Y(x)`` of the lowest mode of (F130)-(F150), ``Y(0) = 1`` (F140), from :mod:`fegran.strip.stability`.
 
     The x-shape of the lateral eigenmode does not depend on ``k`` (``k^2``
     only shifts the eigenvalue of ``-d^2/dx^2 + L Q_Psi``), so this is the
@@ -115,10 +115,10 @@ class SteadyProblem:
         see :meth:`CRSet.convert_L`), the area fraction ``f`` (F60) and the
         aspect ratio ``Delta = L_y/L_x``.
     crs
-        Constitutive relations (:func:`fegran.constitutive.get_crs`); the
+        Constitutive relations (:func:`fegran.constitutive.relations.get_crs`); the
         forms only use ``crs.ufl(z)``, never its name.
     nx, ny, beta
-        Reference mesh :func:`fegran.mesh.graded_box` (crossed diagonals, so
+        Reference mesh :func:`fegran.base.mesh.graded_box` (crossed diagonals, so
         the mesh is mirror-symmetric about eta = 1/2 and the discrete problem
         keeps the pitchfork's reflection symmetry), graded toward x = 0.
     degree
@@ -126,7 +126,7 @@ class SteadyProblem:
     mesh
         Optional mesh of the reference square ``[0,1]^2`` to use instead of
         :func:`graded_box` (e.g. a gmsh mesh from ``meshes/``, read with
-        :func:`fegran.io.read_mesh`); ``nx, ny, beta`` are then ignored.
+        :func:`fegran.base.io.read_mesh`); ``nx, ny, beta`` are then ignored.
     quadrature_degree
         Quadrature degree of every form (default ``2*degree + 2``).  UFL's
         estimate for the CR expressions (square roots, quotients) is 11 for
@@ -253,7 +253,7 @@ class SteadyProblem:
         r"""(F20)-(F60) with ``lam`` a real-space unknown, as dolfinx block forms; ``None`` without a real space.
 
         Where the stack has a real function space ``R`` (one global dof;
-        :func:`fegran._dolfinx_compat.real_function_space`), ``lam`` is a
+        :func:`fegran.base.dolfinx_compat.real_function_space`), ``lam`` is a
         Function on ``R`` and its test function ``mu`` multiplies the mass
         constraint, so the whole Newton system is assembled by dolfinx:
 
@@ -350,7 +350,7 @@ class SteadyProblem:
         ``k = pi/Delta`` (the longest mode that fits the box with zero-flux
         side walls, F30), mapped to z to first order (``dz = dpsi/F``).
         ``mode`` is ``Y(x)``; by default the lowest eigenmode of (F130)-(F150)
-        from :mod:`fegran.stability` (:func:`critical_mode_shape`).  The
+        from :mod:`fegran.strip.stability` (:func:`critical_mode_shape`).  The
         start with ``-A`` is the mirror image (eta -> 1 - eta) of the start with ``A``.
         """
         s = self.strip
@@ -447,7 +447,7 @@ class SteadyProblem:
 
     # ---------------------------------------------------------------- output
     def fields(self) -> Dict[str, Callable[[np.ndarray], np.ndarray]]:
-        """Derived output fields as functions of the nodal z values (used by :mod:`fegran.io`).
+        """Derived output fields as functions of the nodal z values (used by :mod:`fegran.base.io`).
 
         ``n = 1/z`` (density in units of n_c), ``T = t(z)/<t>_wall`` (the
         temperature at constant pressure, ``T ∝ t(z)`` (docs/model.md), scaled to 1 on

@@ -1,0 +1,14 @@
+"""Layer 3: 2D steady states: the forms, the bordered Newton solver, the linear stability.
+
+* :mod:`~fegran.steady.problem` -- ``SteadyProblem``: the forms of (energy2), (F30)-(F60)
+* :mod:`~fegran.steady.solver` -- ``SteadySolver``: bordered SNES, ``BorderedAMG`` (``-fegran_pc_type python``)
+* :mod:`~fegran.steady.stability` -- ``LinearStability``: the quasi-static stability pencil
+"""
+from fegran.steady.problem import (SteadyProblem, Parameter, diff_form, critical_mode_shape)
+from fegran.steady.solver import (PRESETS, MULTIPLIERS, SteadySolver, SolveResult, BorderedAMG, BorderScalar, BorderedSystem, attach_border_pc, amplitude_scalar, multiplier_scalar)
+from fegran.steady.stability import (LinearStability, Spectrum, strip_lateral_sigma)
+
+__all__ = ["SteadyProblem", "Parameter", "diff_form", "critical_mode_shape", "PRESETS",
+           "MULTIPLIERS", "SteadySolver", "SolveResult", "BorderedAMG", "BorderScalar",
+           "BorderedSystem", "attach_border_pc", "amplitude_scalar", "multiplier_scalar",
+           "LinearStability", "Spectrum", "strip_lateral_sigma"]

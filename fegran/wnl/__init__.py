@@ -1,0 +1,6 @@
+"""Layer 4: the weakly nonlinear analysis of the strip (MT420): C, B and the bifurcation's direction.
+"""
+from fegran.wnl.coefficients import (WNLResult, wnl_coefficients, WNLCurve, B_curve, GalerkinCheck, galerkin_check, sign_change_points, require_interval)
+
+__all__ = ["WNLResult", "wnl_coefficients", "WNLCurve", "B_curve", "GalerkinCheck",
+           "galerkin_check", "sign_change_points", "require_interval"]
