@@ -131,7 +131,7 @@ def extrapolated_ratio(t: Traced) -> float:
 
 def amplitude_solves(t: Traced, ycs) -> List[float]:
     """Delta at fixed Y_c (amplitude equation A3) from the pitchfork, secant predictor; one Newton each."""
-    from fegran.continuation.driver import State
+    from fegran.continuation.records import State
 
     c, pf = t.continuation, t.result.pitchfork
     xs, ys, out = [pf.state], [0.0], []

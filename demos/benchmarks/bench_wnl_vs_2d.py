@@ -104,7 +104,7 @@ class FixedYc:
     """Delta(Y_c) on the + branch by the amplitude equation, each Newton from the nearest solved state."""
 
     def __init__(self, run: Run):
-        from fegran.continuation.driver import State
+        from fegran.continuation.records import State
 
         self.run = run
         pf = run.res.pitchfork

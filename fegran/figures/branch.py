@@ -1,6 +1,6 @@
 """Figure of a continuation run: the bifurcation diagram ``Y_c(Delta)`` and the approach to close packing.
 
-Takes the computed data (a :class:`fegran.continuation.driver.ContinuationResult`),
+Takes the computed data (a :class:`fegran.continuation.records.ContinuationResult`),
 never recomputes; writes one PNG and returns its path.  Stable points are
 filled, unstable points open (stability from the quasi-static growth rates of
 :mod:`fegran.steady.stability`); the strip branch is the line ``Y_c = 0``.
