@@ -52,7 +52,7 @@ def test_jit_compiler_lines_silent_unless_verbose(tmp_path):
 def test_figure_modules_choose_no_backend():
     code = ("import sys, matplotlib\n"
             "b0 = dict.__getitem__(matplotlib.rcParams, 'backend')\n"
-            "import fegran.figures.base, fegran.figures.branch, fegran.figures.evolution, fegran.figures.fields, fegran.reproduce.stages\n"
+            "import fegran.figures.base, fegran.figures.branch, fegran.figures.evolution, fegran.figures.fields, fegran.reproduce\n"
             "from fegran.figures.base import new_figure\n"
             "fig, ax = new_figure(figsize=(2, 2)); ax.plot([0, 1]); fig.canvas.draw()\n"
             "assert dict.__getitem__(matplotlib.rcParams, 'backend') is b0, 'backend changed'\n"

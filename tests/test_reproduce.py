@@ -3,7 +3,7 @@ import json
 
 import pytest
 
-from fegran.reproduce import stages as rp
+import fegran.reproduce as rp
 
 
 @pytest.fixture

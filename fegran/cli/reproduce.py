@@ -1,4 +1,4 @@
-"""``fegran reproduce``: the one-command reproduction report (see :mod:`fegran.reproduce.stages`)."""
+"""``fegran reproduce``: the one-command reproduction report (see :mod:`fegran.reproduce`)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -7,7 +7,7 @@ from fegran.cli import emit
 
 
 def cmd_reproduce(args) -> int:
-    from fegran.reproduce.stages import SETTINGS, STAGES, reproduce
+    from fegran.reproduce import SETTINGS, STAGES, reproduce
 
     mode = "full" if args.full else "quick"
     if args.only:

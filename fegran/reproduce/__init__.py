@@ -1,5 +1,14 @@
 """Layer 7: the one-command reproduction report (``fegran reproduce``).
-"""
-from fegran.reproduce.stages import (SETTINGS, STAGES, Context, Stage, reproduce, write_report)
 
-__all__ = ["SETTINGS", "STAGES", "Context", "Stage", "reproduce", "write_report"]
+* :mod:`~fegran.reproduce.cache` -- ``Context``, ``Stage`` and ``run_stages``: the staged, hashed cache
+* :mod:`~fegran.reproduce.stages` -- the paper's parameters, ``SETTINGS`` and the stages (``STAGES``)
+* :mod:`~fegran.reproduce.report` -- ``write_report``: the text of ``report.md``
+* :mod:`~fegran.reproduce.run` -- ``reproduce``: stages through the cache, then ``report.json`` and ``report.md``
+"""
+from fegran.reproduce.cache import (Context, Stage, run_stages)
+from fegran.reproduce.stages import (L_PAPER, F_PAPER, DELTA_C_PAPER, SETTINGS, STAGES)
+from fegran.reproduce.report import (write_report)
+from fegran.reproduce.run import (reproduce)
+
+__all__ = ["Context", "Stage", "run_stages", "L_PAPER", "F_PAPER", "DELTA_C_PAPER", "SETTINGS", "STAGES",
+           "write_report", "reproduce"]

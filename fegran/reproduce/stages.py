@@ -16,20 +16,13 @@ supercritical, and with the Jenkins-Richman CRs for the same physical box.
 """
 from __future__ import annotations
 
-import hashlib
-import json
-import logging
-import os
-import time
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Dict, List, Optional
+from typing import Dict, List
 
 import numpy as np
 
-from fegran.base.jsonutil import jsonable as _to_json, write_json_atomic, write_text_atomic
+from fegran.reproduce.cache import Context, Stage
 
-log = logging.getLogger("fegran")
 
 L_PAPER = 1.25e4
 F_PAPER = 0.0378
@@ -42,35 +35,6 @@ SETTINGS: Dict[str, Dict[str, object]] = {
     "full": {"curve_n": 60, "cells": 400, "nx": 96, "ny": 64, "evolve_nx": 32, "evolve_t_end": 20000.0,
              "coarsen_nx": 24, "coarsen_t_end": 1e6, "coarsen_snap": 10},
 }
-
-
-@dataclass
-class Context:
-    """What a stage sees: the output folder, the settings and earlier stages' results."""
-
-    out: Path
-    mode: str
-    settings: Dict[str, object]
-    results: Dict[str, dict] = field(default_factory=dict)
-
-    def fig(self, name: str) -> Path:
-        p = self.out / "figures" / name
-        p.parent.mkdir(parents=True, exist_ok=True)
-        return p
-
-
-@dataclass
-class Stage:
-    name: str
-    run: Callable[[Context], dict]
-    keys: List[str]                  #: the settings this stage depends on (for the cache hash)
-    needs: List[str] = field(default_factory=list)
-    title: str = ""
-
-    def digest(self, ctx: Context) -> str:
-        dep = {k: ctx.settings[k] for k in self.keys}
-        dep["needs"] = {n: ctx.results.get(n, {}).get("_digest") for n in self.needs}
-        return hashlib.sha256(json.dumps(dep, sort_keys=True).encode()).hexdigest()[:16]
 
 
 # ---------------------------------------------------------------------------
@@ -376,181 +340,3 @@ STAGES: List[Stage] = [
 ]
 
 
-# ---------------------------------------------------------------------------
-# Report
-# ---------------------------------------------------------------------------
-def _fmt(v, spec: str = ".4g") -> str:
-    if v is None:
-        return "–"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, (int, float)):
-        return format(v, spec)
-    return str(v)
-
-
-def write_report(ctx: Context) -> Path:
-    """``report.md``: the paper-vs-fegran table, the known gap, and the figures."""
-    r = ctx.results
-    lines = ["# fegran reproduction report", "",
-             f"Livne, Meerson & Sasorov (2002) at the paper's L = {L_PAPER:g}, f = {F_PAPER}; "
-             f"setting `{ctx.mode}`. Every number below is recomputed by this run "
-             "(`report.json` has them all).", ""]
-    lines += ["## Paper vs fegran", "", "| claim | paper | fegran, Grossman CRs | fegran, JR CRs (same box) |",
-              "|---|---|---|---|"]
-    m = r.get("marginal")
-    if m:
-        g, j = m["grossman"], m["jr"]
-        lines.append(f"| Delta_c at f = {F_PAPER} | ≈ {DELTA_C_PAPER} | "
-                     f"{_fmt(g['delta_c_paper_f']) if g['unstable_paper_f'] else 'stable (sigma_min = %.3g)' % g['sigma_min_paper_f']} | "
-                     f"{_fmt(j['delta_c_paper_f']) if j['unstable_paper_f'] else 'stable (sigma_min = %.3g)' % j['sigma_min_paper_f']} |")
-        lines.append(f"| instability interval (f1, f2) | contains {F_PAPER} | "
-                     f"({_fmt(g['f1'])}, {_fmt(g['f2'])}) | ({_fmt(j['f1'])}, {_fmt(j['f2'])}) |")
-        lines.append(f"| matched f* with Delta_c(f*) = {DELTA_C_PAPER} | – | "
-                     f"{', '.join(_fmt(x) for x in g['f_star'])} | {', '.join(_fmt(x) for x in j['f_star'])} |")
-    w = r.get("wnl")
-    if w:
-        g, j = w["grossman"], w["jr"]
-
-        def iv(lst):
-            return ", ".join(f"({_fmt(a)}, {_fmt(b)})" for a, b in lst) or "–"
-
-        def pf(x):
-            return "– (strip stable)" if x is None else f"{x['bifurcation']}, B = {_fmt(x['B'])}"
-
-        lines.append(f"| supercritical f-intervals (B > 0) | inner part of (f1, f2) | {iv(g['supercritical'])} | "
-                     f"{iv(j['supercritical'])} |")
-        lines.append(f"| subcritical f-intervals (B < 0) | near f1 and f2 | {iv(g['subcritical'])} | "
-                     f"{iv(j['subcritical'])} |")
-        lines.append(f"| bifurcation at f = {F_PAPER} | supercritical | {pf(g['at_paper_f'])} | {pf(j['at_paper_f'])} |")
-        lines.append(f"| supercritical matched f* (used below) | – | {_fmt(g['f_star_supercritical'])} | "
-                     f"{_fmt(j['f_star_supercritical'])} |")
-    f3 = r.get("fig3")
-    if f3:
-        for key, v in f3.items():
-            if key.startswith("_"):          # the cache's own entries (_digest, _seconds, ...)
-                continue
-            rr = v.get("ratio_2d_over_mt420") or []
-            if rr:
-                txt = ", ".join(f"{y:.3f} (eps = {e_:.2g})" for e_, y in rr[:3])
-                col = f"{key}: {txt}"
-                lines.append(f"| Yc near threshold, 2D branch / MT420 | excellent agreement near threshold | "
-                             + (f"{col} | |" if key.startswith("grossman") else f"| {col} |"))
-    co = r.get("coarsening")
-    if co:
-        runs = co["runs"]
-        nmax = ", ".join(str(x["n_clusters_max"]) for x in runs)
-        fin = ", ".join(f"{x['n_clusters_final']} (Yc = {x['Yc_final']:+.4f})" for x in runs)
-        lines.append(f"| clusters nucleating at Delta = 5 (f = {co['case']['f']}) | of order Delta/Delta_c = "
-                     f"{co['delta_over_delta_c']:.2f} | max count per seed: {nmax} | |")
-        lines.append(f"| final state at Delta = 5, two noise seeds | one corner cluster, the same for both seeds | "
-                     f"{fin} | |")
-    st, ev = r.get("steady"), r.get("evolve")
-    if st:
-        lines += ["", "### Final states (Fig. 2): steady solver and time-dependent runs", "",
-                  "| case | Delta | paper | steady solver (2D continuation) | time-dependent run |", "|---|---|---|---|---|"]
-        paper_kind = {1.2: "strip", 1.3: "slightly asymmetric", 3.0: "single dense cluster in a corner"}
-        for key, case in st["cases"].items():
-            evc = ((ev or {}).get("cases") or {}).get(key)
-            for tag, s_ in sorted(case["states"].items(), key=lambda kv: kv[1]["delta"]):
-                D = s_["delta"]
-                e = None
-                if evc:
-                    e = next((x for x in evc["runs"] if abs(x["delta"] - D) < 1e-12), None)
-                etxt = "–" if e is None else (f"Yc = {e['Yc_final']:+.3g}, {e['n_clusters_final']} cluster(s), "
-                                              f"z_min = {e['z_min_final']:.3g}"
-                                              f"{'' if e['steady'] else ' (not yet steady at t = %g)' % e['t_end']}")
-                lines.append(f"| {case['label']} | {D:g} | {paper_kind.get(D, '–')} | {s_.get('kind') or 'strip'}, "
-                             f"Yc = {s_['Yc']:+.3g}, z_min = {s_['z_min']:.3g}, "
-                             f"{'stable' if s_.get('stable') else 'unstable'} | {etxt} |")
-        lines += ["", "Yc is the paper's eq. (cmass) with y from the box middle; mirror states have opposite signs. "
-                  "Near threshold each discretisation's own Delta_c decides (exponential slowdown: a run that "
-                  "is not yet steady is marked).", ""]
-    lines += ["", "## The known fidelity gap", "",
-              "With the Grossman constitutive relations as reconstructed in `docs/model.md`, the strip state at the "
-              "paper's showcase point is linearly stable (f = 0.0378 lies above the upper end f2 of the "
-              "instability interval), whereas the paper reports Delta_c ≈ 1.28 there. No constant is tuned "
-              "to close this gap; the experiments that need the paper's ratio Delta/Delta_c are repeated at "
-              "the matched point f* (and with the Jenkins-Richman CRs).", ""]
-    lines += ["## Figures", ""]
-    for st in STAGES:
-        res = r.get(st.name) or {}
-        pngs = _collect_pngs(res)
-        if pngs:
-            lines += [f"### {st.title or st.name}", ""]
-            for p in pngs:
-                lines.append(f"![{Path(p).stem}]({os.path.relpath(p, ctx.out)})")
-            lines.append("")
-    lines += ["## Timing", "", "| stage | seconds | cached |", "|---|---|---|"]
-    for st in STAGES:
-        res = r.get(st.name) or {}
-        lines.append(f"| {st.name} | {_fmt(res.get('_seconds'), '.1f')} | {_fmt(res.get('_cached'))} |")
-    return write_text_atomic(ctx.out / "report.md", "\n".join(lines) + "\n")
-
-
-def _collect_pngs(o) -> List[str]:
-    out = []
-    if isinstance(o, dict):
-        for k, v in o.items():
-            out += _collect_pngs(v) if not (isinstance(v, str) and v.endswith(".png")) else [v]
-    elif isinstance(o, list):
-        for v in o:
-            out += _collect_pngs(v)
-    return out
-
-
-def _read_cache(cfile: Path):
-    """A stage's cached result, or None when absent or unreadable (a broken cache file is recomputed)."""
-    if not cfile.exists():
-        return None
-    try:
-        d = json.loads(cfile.read_text())
-    except (OSError, UnicodeDecodeError, ValueError) as e:
-        log.warning("stage cache %s is unreadable (%s): recomputing the stage", cfile, e)
-        return None
-    return d if isinstance(d, dict) else None
-
-
-def reproduce(out: Path, mode: str = "quick", only: Optional[List[str]] = None, force: bool = False) -> dict:
-    """Run the stages (reusing cached ones), write ``report.json`` and ``report.md``; return all results."""
-    if mode not in SETTINGS:
-        raise ValueError(f"mode must be one of {sorted(SETTINGS)}; got {mode!r}")
-    out = Path(out)
-    ctx = Context(out=out, mode=mode, settings=dict(SETTINGS[mode]))
-    cache = out / "cache"
-    t_all = time.perf_counter()
-    # --only runs the named stages and whatever they need (from the cache where it is valid)
-    wanted = set(only or [s.name for s in STAGES])
-    for st in reversed(STAGES):
-        if st.name in wanted:
-            wanted.update(st.needs)
-    for st in STAGES:
-        digest = st.digest(ctx)
-        cfile = cache / f"{st.name}.json"
-        if st.name not in wanted:       # not asked for: shown in the report if a valid cache exists
-            old = _read_cache(cfile)
-            if old is not None and old.get("_digest") == digest:
-                ctx.results[st.name] = dict(old, _cached=True)
-            continue
-        refresh = force and (not only or st.name in only)
-        cached = None if refresh else _read_cache(cfile)
-        if cached is not None:
-            if cached.get("_digest") == digest:
-                log.info("stage %s: cached (%s)", st.name, cfile)
-                cached["_cached"] = True
-                ctx.results[st.name] = cached
-                continue
-        log.info("stage %s: running", st.name)
-        t0 = time.perf_counter()
-        res = _to_json(st.run(ctx))
-        res["_digest"] = digest
-        res["_seconds"] = time.perf_counter() - t0
-        res["_cached"] = False
-        write_json_atomic(cfile, res)
-        ctx.results[st.name] = res
-        log.info("stage %s: done in %.1f s", st.name, res["_seconds"])
-    summary = {"mode": mode, "settings": ctx.settings, "stages": ctx.results,
-               "seconds": time.perf_counter() - t_all}
-    write_json_atomic(out / "report.json", summary)
-    summary["report"] = str(write_report(ctx))
-    return summary
