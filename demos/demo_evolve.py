@@ -9,7 +9,7 @@
 # # Symmetry breaking in time: a short time-dependent run, animated
 #
 # This demo integrates the time-dependent, friction-dominated hydrodynamics
-# of the driven granular gas ({py:mod}`fegran.evolve.runner`) in a box
+# of the driven granular gas ({py:mod}`fegran.evolve`) in a box
 # $[0,1]\times[0,\Delta]$ with $\Delta = 1.1$ at $\mathcal{L} = 12500$,
 # $f = 0.030$, where $\Delta_c = 0.841$: the strip state is unstable to
 # the longest lateral mode.  The run starts from the strip density plus 5 %
@@ -88,7 +88,7 @@ from scipy.spatial import cKDTree
 
 from fegran.base.dolfinx_compat import import_pyvista
 from fegran.constitutive.relations import get_crs
-from fegran.evolve.runner import EvolveConfig, Evolution, Runner
+from fegran.evolve import EvolveConfig, Evolution, Runner
 from fegran.figures.base import crs_label
 from fegran.figures.fields import density_animation, density_grid, movie_formats
 from fegran.steady.problem import SteadyProblem

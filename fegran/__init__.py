@@ -6,7 +6,7 @@ Layers (each imports only from the ones above it):
 * :mod:`fegran.strip.shooting`, :mod:`fegran.strip.fe`, :mod:`fegran.strip.stability` -- 1D strip state, marginal stability
 * :mod:`fegran.steady.problem`, :mod:`fegran.steady.solver` -- 2D steady forms and the bordered SNES solver
 * :mod:`fegran.continuation.driver`, :mod:`fegran.wnl.coefficients` -- continuation in Delta, weakly nonlinear analysis
-* :mod:`fegran.evolve.runner` -- time-dependent hydrodynamics
+* :mod:`fegran.evolve` -- time-dependent hydrodynamics
 * :mod:`fegran.base.io`, :mod:`fegran.figures.base` -- XDMF/JSON/PNG output
 * :mod:`fegran.cli` -- the ``fegran`` command
 """

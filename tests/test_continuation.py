@@ -100,13 +100,13 @@ def test_quasistatic_strip_stability_counts_lateral_modes(ref030):
 
 
 def test_quasistatic_growth_rate_matches_time_dependent_model():
-    """The unstable quasi-static eigenvalue of the strip at Delta = 1 is the growth rate of fegran.evolve.runner at large D.
+    """The unstable quasi-static eigenvalue of the strip at Delta = 1 is the growth rate of fegran.evolve at large D.
 
     Independent code (mixed (n, log p) time stepping on the physical box);
     the pencil is its D -> inf limit, the finite-D rate is about
     ``sigma D/(D + 800)`` here, so D = 1e5 is within 1 % of the limit.
     """
-    from fegran.evolve.runner import EvolveConfig, Evolution
+    from fegran.evolve import EvolveConfig, Evolution
     from fegran.steady.problem import SteadyProblem
     from fegran.steady.solver import SteadySolver
     from fegran.steady.stability import LinearStability

@@ -1,4 +1,4 @@
-"""Time-dependent hydrodynamics (fegran.evolve.runner): conservation, steady limit, orders, resume, CLI.
+"""Time-dependent hydrodynamics (fegran.evolve): conservation, steady limit, orders, resume, CLI.
 
 Each check compares with an independent number: the mass with its initial
 value, the relaxed state with the shooting strip of :func:`fegran.strip.shooting.shoot`
@@ -15,7 +15,7 @@ import pytest
 
 from fegran.constitutive.relations import get_crs
 from fegran.base.clusters import column_density, count_clusters
-from fegran.evolve.runner import EvolveConfig, Evolution, Runner, noise_field
+from fegran.evolve import EvolveConfig, Evolution, Runner, noise_field
 from fegran.base.errors import ParameterError
 
 L_PAPER = 12500.0

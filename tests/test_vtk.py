@@ -142,7 +142,7 @@ def test_series_times_and_values_serial(tmp_path):
 
 
 def test_evolve_runner_series_has_snapshot_times_and_values(tmp_path):
-    from fegran.evolve.runner import EvolveConfig, Evolution, Runner
+    from fegran.evolve import EvolveConfig, Evolution, Runner
 
     cfg = EvolveConfig(L=L_PAPER, f=0.03, delta=1.2, nx=6, ny=6, seed=1, noise=0.05)
     evo = Evolution(cfg, MPI.COMM_SELF)
@@ -264,7 +264,7 @@ def test_cli_continue_end_states_vtk(tmp_path, fegran_cmd):
 
 def test_evolve_resume_rebuilds_the_series(tmp_path):
     """An interrupted run resumed from its checkpoint: its .pvd lists exactly the snapshots of the run."""
-    from fegran.evolve.runner import EvolveConfig, Evolution, Runner
+    from fegran.evolve import EvolveConfig, Evolution, Runner
 
     cfg = EvolveConfig(L=L_PAPER, f=0.03, delta=1.2, nx=6, ny=6, seed=2, noise=0.05)
     out = tmp_path / "run"

@@ -70,7 +70,7 @@ def steady(out: Path, repeat: int) -> None:
 
 
 def evolve(out: Path) -> None:
-    from fegran.evolve.runner import EvolveConfig, Evolution, Runner
+    from fegran.evolve import EvolveConfig, Evolution, Runner
 
     for vtk in (False, True):
         cfg = EvolveConfig(L=12500.0, f=0.03, delta=1.2, nx=24, seed=1, noise=0.05)

@@ -20,7 +20,7 @@ length of the wall at height ``y``; its mean over y is the area fraction f
   symmetry-broken state near the pitchfork (``|Y_c|`` small) is still one
   cluster, which has moved towards one corner.
 
-Used by the time-dependent runs (:mod:`fegran.evolve.runner`, ``n_clusters``) and by
+Used by the time-dependent runs (:mod:`fegran.evolve`, ``n_clusters``) and by
 the continuation (:mod:`fegran.continuation.driver`, ``clusters``).  This module is a
 leaf: numpy and scipy only, no solver.
 """

@@ -73,7 +73,7 @@ def locate_dofs_geometrical(V, marker):
     return dolfinx.fem.locate_dofs_geometrical(V, marker)
 
 
-# -- used by fegran.evolve.runner and fegran.figures.evolution --------------------------
+# -- used by fegran.evolve and fegran.figures.evolution --------------------------
 def mixed_lagrange_space(mesh, n: int, degree: int = 1):
     """Mixed space of ``n`` scalar Lagrange fields of one degree.
 

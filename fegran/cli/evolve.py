@@ -1,6 +1,6 @@
 """``fegran evolve``: time-dependent friction-dominated hydrodynamics (the paper's Figs. 2-4).
 
-Runs the theta scheme of :mod:`fegran.evolve.runner` from the strip (or uniform)
+Runs the theta scheme of :mod:`fegran.evolve` from the strip (or uniform)
 density plus seeded noise, to ``--t-end`` or until the density's relative
 rate of change ``||nt^{k+1} - nt^k||_2/(dt ||nt^{k+1}||_2)`` stays below
 ``--steady-tol`` for three consecutive steps (``--until-steady``).  Writes into
@@ -21,9 +21,9 @@ from fegran.cli import add_common, crs_and_L, emit
 
 
 def _config(args):
-    """The validated :class:`fegran.evolve.runner.EvolveConfig` of the arguments (raises ParameterError)."""
+    """The validated :class:`fegran.evolve.config.EvolveConfig` of the arguments (raises ParameterError)."""
     from fegran.base.errors import ParameterError, require_positive
-    from fegran.evolve.runner import EvolveConfig
+    from fegran.evolve import EvolveConfig
 
     crs, L = crs_and_L(args)
     delta = require_positive("delta", args.delta)
@@ -69,7 +69,7 @@ def cmd_evolve(args) -> int:
     from mpi4py import MPI
 
     from fegran.base.errors import ConvergenceError, Interrupted
-    from fegran.evolve.runner import Evolution, Runner, validate_checkpoint
+    from fegran.evolve import Evolution, Runner, validate_checkpoint
     from fegran.cli.guard import lock_out, remove_previous
 
     out = Path(args.out)

@@ -1,6 +1,17 @@
 """Layer 5: the time-dependent hydrodynamics (theta scheme, adaptive steps, checkpoints).
-"""
-from fegran.evolve.runner import (SCHEMA, SERIES_KEYS, EvolveConfig, Evolution, StepResult, EvolveResult, Runner, evolve, noise_field, snes_reason_name, validate_checkpoint)
 
-__all__ = ["SCHEMA", "SERIES_KEYS", "EvolveConfig", "Evolution", "StepResult", "EvolveResult",
-           "Runner", "evolve", "noise_field", "snes_reason_name", "validate_checkpoint"]
+* :mod:`~fegran.evolve.config` -- ``EvolveConfig``: the parameters of a run, validated
+* :mod:`~fegran.evolve.model` -- ``Evolution``: the model, its forms and one theta step (SNES)
+* :mod:`~fegran.evolve.control` -- step control, rejection and the steady test
+* :mod:`~fegran.evolve.output` -- the series, snapshots and their cadence; ``EvolveResult``
+* :mod:`~fegran.evolve.checkpoint` -- checkpoints: write, ``validate_checkpoint``, restore
+* :mod:`~fegran.evolve.runner` -- ``Runner``: the loop; ``evolve``
+"""
+from fegran.evolve.config import (EvolveConfig)
+from fegran.evolve.model import (Evolution, StepResult, noise_field, snes_reason_name, SNES_RAISED)
+from fegran.evolve.output import (SERIES_KEYS, EvolveResult)
+from fegran.evolve.checkpoint import (SCHEMA, validate_checkpoint)
+from fegran.evolve.runner import (Runner, evolve)
+
+__all__ = ["EvolveConfig", "Evolution", "StepResult", "noise_field", "snes_reason_name", "SNES_RAISED", "SERIES_KEYS",
+           "EvolveResult", "SCHEMA", "validate_checkpoint", "Runner", "evolve"]

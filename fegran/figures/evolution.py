@@ -2,7 +2,7 @@
 
 * :func:`snapshot_title` -- the title of a density snapshot; the picture is
   fegran's one density picture, :func:`fegran.figures.fields.density_png`,
-  which takes the :class:`~fegran.evolve.runner.Evolution` directly.
+  which takes the :class:`~fegran.evolve.model.Evolution` directly.
 * :func:`snapshot_panel` -- several snapshot PNGs side by side (Fig. 4 of the
   paper).
 * :func:`series_png` -- number of clusters, ``Yc`` and ``z_min`` against time.
@@ -21,7 +21,7 @@ PathLike = Union[str, Path]
 
 
 def snapshot_title(evo, t: float, Yc: Optional[float] = None, n_clusters: Optional[int] = None) -> str:
-    """Title of a density snapshot of ``evo`` (an :class:`fegran.evolve.runner.Evolution`): parameters, t, Yc, clusters.
+    """Title of a density snapshot of ``evo`` (an :class:`fegran.evolve.model.Evolution`): parameters, t, Yc, clusters.
 
     The picture itself is fegran's one density picture,
     :func:`fegran.figures.fields.density_png` (which takes ``evo`` directly).

@@ -26,7 +26,7 @@ Inputs, all duck-typed (:func:`density_grid`):
 
 * a steady problem (:class:`fegran.steady.problem.SteadyProblem`: ``z, delta,
   mesh, comm``), z interpolated to P1 as :func:`fegran.base.io.write_state` does;
-* a time-dependent run (:class:`fegran.evolve.runner.Evolution`: ``V0, map_n,
+* a time-dependent run (:class:`fegran.evolve.model.Evolution`: ``V0, map_n,
   u_n, cfg``), optionally with another dof array (a saved snapshot);
 * the output of :func:`fegran.base.io.read_fields` ``(points, triangles, data)``
   or the path of an XDMF file written by :func:`fegran.base.io.write_state`;
@@ -67,7 +67,7 @@ def _local_p1_density(obj, u_array: Optional[np.ndarray] = None) -> Tuple[np.nda
     """``(triangles, points on the physical box, n values, Delta)`` of this rank's part of a dolfinx object."""
     import dolfinx.fem
 
-    if hasattr(obj, "map_n") and hasattr(obj, "V0"):          # fegran.evolve.runner.Evolution
+    if hasattr(obj, "map_n") and hasattr(obj, "V0"):          # fegran.evolve.model.Evolution
         V = obj.V0
         arr = obj.u_n.x.array if u_array is None else u_array
         n = np.asarray(arr[obj.map_n], dtype=float)

@@ -247,7 +247,7 @@ def _evolve_run(ctx: Context, case: dict, delta: float, nx: int, t_end: float, s
                 snapshot_every: int = 0, D: float = D_EVOLVE, noise: float = 0.05) -> dict:
     """One time-dependent run from the strip density plus seeded noise (the paper's initial state)."""
     from fegran.constitutive.relations import get_crs
-    from fegran.evolve.runner import EvolveConfig, Evolution, Runner
+    from fegran.evolve import EvolveConfig, Evolution, Runner
     from fegran.figures.evolution import snapshot_title
     from fegran.figures.fields import density_png
 

@@ -32,7 +32,7 @@ on the mass matrix).  They differ in what a nonzero ``sigma`` means.
     for the 1D/2D comparison and for locating crossings, not for stability.
 
 ``metric="quasistatic"`` (default) -- growth rates of the friction-dominated model
-    The time-dependent model of ``docs/model.md`` (the one :mod:`fegran.evolve.runner`
+    The time-dependent model of ``docs/model.md`` (the one :mod:`fegran.evolve`
     integrates) in the limit of fast pressure equilibration, ``D -> inf``:
     the pressure is uniform, ``p = P(t)``, ``T = P t(z)``, the velocity is a
     potential flow ``v = z grad(phi)`` (``phi = -D delta p``), and
@@ -64,12 +64,12 @@ on the mass matrix).  They differ in what a nonzero ``sigma`` means.
     ``chi = 1`` is mass conservation; the explicit mass row in Q5 removes the
     neutral "change the mass" mode (the strip family in f).  At ``s = 0``
     (Q3)-(Q5) reduce to ``K``.  We report ``sigma = -s`` in the time unit of
-    :mod:`fegran.evolve.runner` (heat-diffusion time): ``sigma > 0`` decays.  The
+    :mod:`fegran.evolve` (heat-diffusion time): ``sigma > 0`` decays.  The
     state is *stable* when every eigenvalue found has ``Re sigma > 0``.  On
     the strip this pencil is stable below ``Delta_c`` (the k = 0 modes
     included) and has one more unstable real eigenvalue for each lateral mode
     that fits, ``Delta > j Delta_c``.  Checked against the time-dependent
-    code itself (tests): the growth rate of ``Yc`` in :mod:`fegran.evolve.runner`
+    code itself (tests): the growth rate of ``Yc`` in :mod:`fegran.evolve`
     tends to ``-sigma`` as ``D`` grows, roughly like ``D/(D + D_0)``.  Real
     crossings (the sign changes that matter at steady bifurcations) do not
     depend on D; a complex pair crossing (Hopf) at finite D is not covered.

@@ -1,0 +1,126 @@
+"""Step control of a run: the local-error estimate, the step-size controller, rejection, and the steady test.
+
+Mixins of :class:`fegran.evolve.runner.Runner`; they read and write the run's state on ``self``
+(``evo, cfg, comm, t, dt, rejected, hist_t, hist_u, steady_count``), which the checkpoint saves.
+"""
+from __future__ import annotations
+
+import math
+from typing import List, Optional
+
+import numpy as np
+from mpi4py import MPI
+
+
+
+
+def _divided_difference(ts: List[float], us: List[np.ndarray]) -> np.ndarray:
+    """Highest divided difference ``u[t_0, ..., t_m]`` (Newton's table)."""
+    table = [np.asarray(u, dtype=float) for u in us]
+    ts = list(ts)
+    m = len(ts) - 1
+    for level in range(1, m + 1):
+        table = [(table[i + 1] - table[i]) / (ts[i + level] - ts[i]) for i in range(m - level + 1)]
+    return table[0]
+
+
+
+class StepControl:
+    """Adaptive theta steps: local-error estimate from divided differences, the controller, rejection."""
+
+    #: factor while the history is too short for an error estimate
+    DT_FACTOR_STARTUP = 1.25
+    #: largest and smallest factor of the local-error controller
+    DT_FACTOR_MAX = 2.0
+    DT_FACTOR_MIN = 0.2
+    #: safety factor of the controller ``dt_new = DT_SAFETY err^(-1/(p+1)) dt``
+    DT_SAFETY = 0.9
+    #: a step whose error estimate exceeds this is rejected and redone with the controller's dt
+    ERR_REJECT = 2.0
+    #: factor after a Newton failure
+    DT_FACTOR_NEWTON_FAILED = 0.25
+    #: a step that took this many Newton iterations or more does not grow dt
+    NEWTON_ITS_COSTLY = 7
+
+    @property
+    def order(self) -> int:
+        return 2 if abs(self.cfg.theta - 0.5) < 1e-12 else 1
+
+    def _error_norm(self, t_new: float, dt: float) -> Optional[float]:
+        """Weighted RMS of the local-error estimate, or None while the history is short.
+
+        Controlled quantities: the density (relative) and the pressure that drives
+        the mass flux, ``P = p + q`` (relative, ``dP = p dpi + dq``).  Not ``log p``
+        itself: in a freshly jammed core ``T -> 0`` and ``log p`` drops on times
+        ~1e-3 while ``q >> p`` carries the pressure, a transient of a frozen
+        region that has no effect on the density.
+        """
+        p = self.order
+        if len(self.hist_t) < p + 1:
+            return None
+        ts = [t_new] + self.hist_t[::-1][: p + 1]
+        us = [self.evo.u.x.array] + self.hist_u[::-1][: p + 1]
+        dd = _divided_difference(ts, us) * math.factorial(p + 1)     # ~ u^{(p+1)}
+        C = 1.0 / 12.0 if p == 2 else abs(self.cfg.theta - 0.5)
+        lte = C * dt ** (p + 1) * dd
+        e = self.evo
+        nt = np.abs(e.u.x.array[e.own_n])
+        w_n = lte[e.own_n] / (self.cfg.rtol * nt)
+        u = e.u.x.array
+        p_th = np.exp(u[e.own_p])
+        q = u[e.own_q]
+        w_p = (p_th * lte[e.own_p] + lte[e.own_q]) / (self.cfg.rtol * (p_th + np.maximum(q, 0.0)))
+        ss = self.comm.allreduce(float(np.sum(w_n**2) + np.sum(w_p**2)), op=MPI.SUM)
+        nn = self.comm.allreduce(int(w_n.size + w_p.size), op=MPI.SUM)
+        return math.sqrt(ss / max(nn, 1))
+
+    def _push_history(self):
+        self.hist_t.append(self.t)
+        self.hist_u.append(self.evo.u_n.x.array.copy())
+        keep = self.order + 1
+        self.hist_t, self.hist_u = self.hist_t[-keep:], self.hist_u[-keep:]
+
+    def _reject_inaccurate(self, err: Optional[float], dt: float) -> bool:
+        """A converged step too inaccurate (``err > ERR_REJECT``): reset, count, shrink dt; True if rejected."""
+        cfg, evo = self.cfg, self.evo
+        if err is not None and err > self.ERR_REJECT and dt > cfg.dt_min:
+            # too inaccurate: redo with the controller's smaller step
+            evo.u.x.array[:] = evo.u_n.x.array
+            self.rejected += 1
+            self.dt = max(cfg.dt_min, dt * max(self.DT_FACTOR_MIN,
+                                               self.DT_SAFETY * err ** (-1.0 / (self.order + 1))))
+            return True
+        return False
+
+    def _shrink_after_newton_failure(self, dt: float) -> None:
+        self.dt = max(self.cfg.dt_min, self.DT_FACTOR_NEWTON_FAILED * dt)
+
+    def _next_dt(self, dt: float, err: Optional[float], newton_its: int, t_cap: float) -> None:
+        """The next step size after an accepted step of size ``dt``."""
+        cfg = self.cfg
+        # next step size: the local-error controller (x1.25 while the history is too
+        # short for an estimate), limited by the Newton effort: the cost of a step is
+        # its iteration count, so longer steps pay off up to ~10 iterations
+        if err is None:
+            grow = self.DT_FACTOR_STARTUP
+        elif err == 0.0:
+            grow = self.DT_FACTOR_MAX
+        else:
+            grow = min(self.DT_FACTOR_MAX, max(self.DT_FACTOR_MIN,
+                                               self.DT_SAFETY * err ** (-1.0 / (self.order + 1))))
+        if newton_its >= self.NEWTON_ITS_COSTLY:
+            # costly Newton: do not grow.  (Never shrink for it: Newton effort
+            # that does not fall with dt would spiral dt down to nothing.)
+            grow = min(grow, 1.0)
+        last = dt < self.dt * (1 - 1e-12) and self.t >= t_cap * (1 - 1e-12)
+        if not last:        # a last step shortened to hit t_end keeps the controller's dt
+            self.dt = min(cfg.dt_max, max(cfg.dt_min, dt * grow))
+
+
+class SteadyTest:
+    """``--until-steady``: the density's relative rate of change below ``steady_tol`` for ``steady_steps``
+    consecutive accepted steps (the count ``steady_count`` survives a resume)."""
+
+    def _steady_reached(self, rate: float, steady_tol: float, steady_steps: int) -> bool:
+        self.steady_count = self.steady_count + 1 if rate < steady_tol else 0
+        return self.steady_count >= steady_steps
