@@ -48,7 +48,7 @@ def run030():
     return DeltaContinuation(p).run(0.7, 1.0)
 
 
-# --------------------------------------------------------------------------- stability2d on the strip
+# --------------------------------------------------------------------------- fegran.steady.stability on the strip
 def test_psi_spectrum_on_strip_is_1d_plus_k2(ref030):
     """Odd/even lateral modes of the strip: sigma_j -> sigma_1D + (j pi/Delta)^2 with refinement (psi metric)."""
     from fegran.steady.problem import SteadyProblem

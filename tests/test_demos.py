@@ -206,7 +206,7 @@ def check_continuation(d: dict, out: Path, ranks: int) -> None:
 def check_evolve(d: dict, out: Path, ranks: int) -> None:
     assert d["mass_drift"] < 1e-12                                  # exact mass conservation
     assert d["rate_final"] < 1e-5                                   # the run reached its steady state
-    # exponential growth of |Yc| at the quasi-static rate of the strip (stability2d): 2 % here
+    # exponential growth of |Yc| at the quasi-static rate of the strip (fegran.steady.stability): 2 % here
     assert abs(d["growth_rate"] / d["growth_rate_quasistatic"] - 1.0) < 0.10
     # the steady solver accepts the final state (a few Newton steps, same state to discretisation error)
     assert d["newton_steps_steady"] <= 6

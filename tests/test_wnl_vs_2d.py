@@ -8,7 +8,7 @@ Two independent computations of the same branch near the pitchfork:
   for ``B < 0`` the same relation holds with ``eps < 0`` (the branch bends back);
 * the 2D finite-element branch of :class:`fegran.continuation.driver.DeltaContinuation`:
   pitchfork on the strip branch, then amplitude steps (fixed ``Y_c``, Delta the
-  unknown: (A3) of ``continuation.py``, which gives ``Delta(Y_c)`` directly where
+  unknown: (A3) of ``fegran.continuation``, which gives ``Delta(Y_c)`` directly where
   Delta is a bad parameter), then pseudo-arclength.
 
 ``eps = Delta/Delta_bif - 1`` is measured from the *discrete* pitchfork
