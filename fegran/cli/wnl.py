@@ -12,6 +12,7 @@ path of the PNG (the paper's Fig. 1).
 """
 from __future__ import annotations
 
+import math
 import logging
 import os
 
