@@ -387,6 +387,9 @@ RANGE_CASES = [
     (["continue", "--f", "0.03", "--delta-start", "0.7", "--delta-stop", "0.8", "--petsc-options",
       "-fegran_snes_type xx"], "petsc-options"),
     (["stability", "--f", "0.03", "--cells", "1000000000"], "cells"),
+    (["strip", "--L", "1e300", "--f", "1e-300"], "L"),
+    (["steady", "--L", "1e50", "--delta", "0.7"], "L"),
+    (["wnl-curve", "--L", "1e300", "--no-png"], "L"),
     (["strip", "--method", "fe", "--cells", "-5"], "cells"),
     (["wnl-curve", "--n", "100000000", "--no-png"], "n"),
 ]

@@ -72,7 +72,8 @@ def command(prog, *opts, fixed=()):
     return build()
 
 
-L_ = opt("L", st.sampled_from([12500.0, 8000.0, 20000.0, 5e3]), WILD_FLOAT)
+L_ = opt("L", st.sampled_from([12500.0, 8000.0, 20000.0, 5e3]),
+         st.one_of(WILD_FLOAT, st.floats(1e5, 1e300), st.floats(1e-300, 1.0)))
 F_ = opt("f", st.floats(0.005, 0.035), WILD_FLOAT)
 A_ = opt("a", st.floats(0.0, 0.9), WILD_FLOAT)
 CRS_ = opt("crs", st.sampled_from(["grossman", "jr"]), st.sampled_from(["", "GROSSMAN", "x"]))

@@ -50,6 +50,8 @@ def crs_and_L(args):
         raise ParameterError("a", a, "in [0, 1)")
     crs = get_crs(args.crs, a)
     L = require_positive("L", getattr(args, "L", 12500.0))
+    if L > 1e18:        # above it f_max(L) < 1e-8, the smallest f accepted: no admissible f (and f_max is slow)
+        raise ParameterError("L", L, "in (0, 1e18] (above it no area fraction f is admissible)")
     return crs, crs.convert_L(L)
 
 
