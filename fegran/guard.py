@@ -312,6 +312,15 @@ def require_finite(name: str, value: float, lo: float = -math.inf, hi: float = m
     return v
 
 
+#: the aspect ratios fegran accepts: outside, the box degenerates (zero-height cells, a meaningless multiplier)
+DELTA_RANGE = (1e-3, 1e3)
+
+
+def require_delta(name: str, value: float) -> float:
+    lo, hi = DELTA_RANGE
+    return require_finite(name, value, lo, hi, f"in [{lo:g}, {hi:g}] (the aspect ratio L_y/L_x)")
+
+
 def require_count(name: str, value: int, lo: int, hi: int) -> int:
     if not (lo <= value <= hi):
         raise ParameterError(name, value, f"an integer in [{lo}, {hi}]")

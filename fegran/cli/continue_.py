@@ -73,13 +73,15 @@ def register(subparsers) -> None:
 def _validate(args):
     """Every input check before anything is built or written (ParameterError: exit code 2)."""
     from ..errors import ParameterError, require_positive
-    from ..guard import check_memory, check_out_dir, check_petsc_options
+    from ..guard import check_memory, check_out_dir, check_petsc_options, require_delta
     from ..strip import check_f
 
     crs, L = crs_and_L(args)
     check_f(L, args.f, crs)
     a = require_positive("delta-start", args.delta_start)
     b = require_positive("delta-stop", args.delta_stop)
+    require_delta("delta-start", a)
+    require_delta("delta-stop", b)
     if not b > a:
         raise ParameterError("delta-stop", b, f"> delta-start = {a:g}")
     for name in ("nx", "ny"):

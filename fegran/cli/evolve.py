@@ -23,9 +23,13 @@ def _config(args):
     """The validated :class:`fegran.evolve.EvolveConfig` of the arguments (raises ParameterError)."""
     from ..errors import ParameterError, require_positive
     from ..evolve import EvolveConfig
+    from ..guard import require_delta, require_finite
 
     crs, L = crs_and_L(args)
-    delta = require_positive("delta", args.delta)
+    delta = require_delta("delta", require_positive("delta", args.delta))
+    # beyond these the run does not end in practice (dt is driven to dt_min): refused, not a silent hang
+    require_finite("D", require_positive("D", args.D), 0.0, 1e6, "in (0, 1e6] (friction mobility)")
+    require_finite("rtol", args.rtol, 1e-8, 1.0, "in [1e-8, 1] (local-error tolerance)")
     for name in ("nx", "ny"):
         v = getattr(args, name)
         if v is not None and v < 2:

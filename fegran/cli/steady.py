@@ -49,12 +49,13 @@ def register(subparsers) -> None:
 def _validate(args):
     """All input checks, before anything is built or written (exit code 2 via ParameterError)."""
     from ..errors import ParameterError, require_positive
-    from ..guard import check_memory, check_mesh_file, check_out_dir, check_petsc_options
+    from ..guard import check_memory, check_mesh_file, check_out_dir, check_petsc_options, require_delta
     from ..strip import check_f
 
     crs, L = crs_and_L(args)
     check_f(L, args.f, crs)
     require_positive("delta", args.delta)
+    require_delta("delta", args.delta)
     for name in ("nx", "ny"):
         if getattr(args, name) < 2:
             raise ParameterError(name, getattr(args, name), "an integer >= 2")
