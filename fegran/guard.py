@@ -100,6 +100,12 @@ def run_command(func: Callable, args, prog: str) -> int:
         code, msg = classify(e, prog)
         if code == 0:
             msg = None
+        if code == EXIT_INTERRUPTED:
+            # mpirun ends every rank soon after Ctrl-C: say it (rank 0) and free the lock at once
+            release_locks()
+            if world.rank == 0:
+                _say(msg)
+            msg = None
     mine = np.array([code], dtype="i")
     worst = np.zeros(1, dtype="i")
     req = gcomm.Iallreduce(mine, worst, op=MPI.MAX)
