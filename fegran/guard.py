@@ -159,7 +159,7 @@ def _first_existing(p: Path) -> Path:
     return p
 
 
-def check_out_dir(name: str, path, must_be_new: bool = False) -> Optional[Path]:
+def check_out_dir(name: str, path) -> Optional[Path]:
     """Raise :class:`ParameterError` unless ``path`` is (or can be made) a writable directory.
 
     Nothing is created.  ``None`` passes (no output requested).
@@ -325,12 +325,6 @@ DELTA_RANGE = (1e-3, 1e3)
 def require_delta(name: str, value: float) -> float:
     lo, hi = DELTA_RANGE
     return require_finite(name, value, lo, hi, f"in [{lo:g}, {hi:g}] (the aspect ratio L_y/L_x)")
-
-
-def require_count(name: str, value: int, lo: int, hi: int) -> int:
-    if not (lo <= value <= hi):
-        raise ParameterError(name, value, f"an integer in [{lo}, {hi}]")
-    return int(value)
 
 
 # --------------------------------------------------------------------------- PETSc options
