@@ -100,6 +100,12 @@ def run_command(func: Callable, args, prog: str) -> int:
         code, msg = classify(e, prog)
         if code == 0:
             msg = None
+        if code == EXIT_INTERRUPTED:
+            # mpirun ends every rank soon after Ctrl-C: say it (rank 0) and free the lock at once
+            release_locks()
+            if world.rank == 0:
+                _say(msg)
+            msg = None
     mine = np.array([code], dtype="i")
     worst = np.zeros(1, dtype="i")
     req = gcomm.Iallreduce(mine, worst, op=MPI.MAX)
@@ -153,7 +159,7 @@ def _first_existing(p: Path) -> Path:
     return p
 
 
-def check_out_dir(name: str, path, must_be_new: bool = False) -> Optional[Path]:
+def check_out_dir(name: str, path) -> Optional[Path]:
     """Raise :class:`ParameterError` unless ``path`` is (or can be made) a writable directory.
 
     Nothing is created.  ``None`` passes (no output requested).
@@ -312,10 +318,13 @@ def require_finite(name: str, value: float, lo: float = -math.inf, hi: float = m
     return v
 
 
-def require_count(name: str, value: int, lo: int, hi: int) -> int:
-    if not (lo <= value <= hi):
-        raise ParameterError(name, value, f"an integer in [{lo}, {hi}]")
-    return int(value)
+#: the aspect ratios fegran accepts: outside, the box degenerates (zero-height cells, a meaningless multiplier)
+DELTA_RANGE = (1e-3, 1e3)
+
+
+def require_delta(name: str, value: float) -> float:
+    lo, hi = DELTA_RANGE
+    return require_finite(name, value, lo, hi, f"in [{lo:g}, {hi:g}] (the aspect ratio L_y/L_x)")
 
 
 # --------------------------------------------------------------------------- PETSc options

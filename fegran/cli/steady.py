@@ -56,12 +56,13 @@ def _validate(args):
     """All input checks, before anything is built or written (exit code 2 via ParameterError)."""
     from fegran.base.dolfinx_compat import has_real_space
     from fegran.base.errors import ParameterError, require_positive
-    from fegran.cli.guard import check_memory, check_mesh_file, check_out_dir, check_petsc_options
+    from fegran.cli.guard import check_memory, check_mesh_file, check_out_dir, check_petsc_options, require_delta
     from fegran.strip.shooting import check_f
 
     crs, L = crs_and_L(args)
     check_f(L, args.f, crs)
     require_positive("delta", args.delta)
+    require_delta("delta", args.delta)
     for name in ("nx", "ny"):
         if getattr(args, name) < 2:
             raise ParameterError(name, getattr(args, name), "an integer >= 2")
