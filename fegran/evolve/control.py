@@ -28,6 +28,7 @@ def _divided_difference(ts: List[float], us: List[np.ndarray]) -> np.ndarray:
 class StepControl:
     """Adaptive theta steps: local-error estimate from divided differences, the controller, rejection."""
 
+    # step control (factors of the step size dt; ``err`` is the local-error estimate in units of the tolerance)
     #: factor while the history is too short for an error estimate
     DT_FACTOR_STARTUP = 1.25
     #: largest and smallest factor of the local-error controller
@@ -120,6 +121,15 @@ class StepControl:
 class SteadyTest:
     """``--until-steady``: the density's relative rate of change below ``steady_tol`` for ``steady_steps``
     consecutive accepted steps (the count ``steady_count`` survives a resume)."""
+
+    def _density_rate(self, dt: float) -> float:
+        """``||nt^{k+1} - nt^k||_2 / (dt ||nt^{k+1}||_2)`` of the step just solved (before it is accepted)."""
+        evo = self.evo
+        nt_new = evo.nt_owned(evo.u)
+        nt_old = evo.nt_owned(evo.u_n)
+        num = self.comm.allreduce(float(np.sum((nt_new - nt_old) ** 2)), op=MPI.SUM)
+        den = self.comm.allreduce(float(np.sum(nt_new**2)), op=MPI.SUM)
+        return math.sqrt(num / den) / dt
 
     def _steady_reached(self, rate: float, steady_tol: float, steady_steps: int) -> bool:
         self.steady_count = self.steady_count + 1 if rate < steady_tol else 0

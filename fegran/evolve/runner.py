@@ -6,7 +6,6 @@ step control, rejection and the steady test (:mod:`fegran.evolve.control`), outp
 """
 from __future__ import annotations
 
-import math
 import time
 from pathlib import Path
 from typing import Callable, List, Optional, Tuple
@@ -35,7 +34,6 @@ class Runner(StepControl, SteadyTest, Checkpoints, Output):
     the same number of MPI ranks), ``result.json``.
     """
 
-    # step control (factors of the step size dt; ``err`` is the local-error estimate in units of the tolerance)
     def __init__(self, evo: Evolution, out: Optional[PathLike] = None, checkpoint_every: int = 50,
                  snapshot_every: int = 50, progress: bool = True,
                  on_snapshot: Optional[Callable[["Runner", dict], None]] = None, prominence: float = PROMINENCE,
@@ -67,7 +65,6 @@ class Runner(StepControl, SteadyTest, Checkpoints, Output):
         self._xdmf = None
         self._vtk = None
 
-    # -- step-size control ---------------------------------------------------
     # -- the loop ------------------------------------------------------------
     def run(self, t_end: Optional[float] = None, until_steady: bool = False, steady_tol: float = 1e-7,
             steady_steps: int = 3, resume: bool = False, max_steps: Optional[int] = None) -> EvolveResult:
@@ -132,11 +129,7 @@ class Runner(StepControl, SteadyTest, Checkpoints, Output):
                     continue
                 # accepted
                 dt_tried = []                # the step sizes that failed since the last accepted step
-                nt_new = evo.nt_owned(evo.u)
-                nt_old = evo.nt_owned(evo.u_n)
-                num = self.comm.allreduce(float(np.sum((nt_new - nt_old) ** 2)), op=MPI.SUM)
-                den = self.comm.allreduce(float(np.sum(nt_new**2)), op=MPI.SUM)
-                rate = math.sqrt(num / den) / dt
+                rate = self._density_rate(dt)
                 evo.accept()
                 self.t += dt
                 self.step_no += 1
