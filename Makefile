@@ -29,6 +29,9 @@ endif
 export OMPI_ALLOW_RUN_AS_ROOT := 1
 export OMPI_ALLOW_RUN_AS_ROOT_CONFIRM := 1
 export OMPI_MCA_rmaps_base_oversubscribe := 1
+# One machine: ranks talk over loopback (Open MPI 5 in a fresh Debian 13 root otherwise
+# prints "Unable to find reachable pairing between local and remote interfaces").
+export OMPI_MCA_btl_tcp_if_include := lo
 export MPLBACKEND := Agg
 # One thread per MPI rank: BLAS threads fight the ranks on a 2-core machine.
 export OMP_NUM_THREADS := 1

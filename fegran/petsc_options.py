@@ -47,7 +47,11 @@ class Options:
 
     @contextmanager
     def active(self) -> Iterator[None]:
-        """The defaults the user did not set are in the database for the duration, then removed."""
+        """The defaults the user did not set are in the database for the duration, then removed.
+
+        Also the place where PETSc runs: SIGINT/SIGTERM are deferred to the end of the block
+        (:func:`deferred_interrupts`).
+        """
         db = PETSc.Options()
         added = []
         for k, v in self.defaults.items():
@@ -56,7 +60,8 @@ class Options:
                 db.setValue(key, "" if v is None else v)
                 added.append(key)
         try:
-            yield
+            with deferred_interrupts():
+                yield
         finally:
             for key in added:
                 db.delValue(key)
@@ -68,4 +73,39 @@ class Options:
             obj.setFromOptions()
 
 
-__all__ = ["Options"]
+@contextmanager
+def deferred_interrupts() -> Iterator[None]:
+    """SIGINT and SIGTERM that arrive inside the block are delivered when it ends.
+
+    A Python exception raised in a PETSc callback (residual, Jacobian,
+    preconditioner) does not reliably leave ``SNES.solve``: petsc4py 3.22
+    turns a KeyboardInterrupt there into a failed solve, which a time
+    stepper would retry with a smaller step.  So while PETSc runs, a signal
+    is only recorded; at the end of the block the previous handler gets it
+    (Python's: KeyboardInterrupt; fegran's CLI maps SIGTERM to the same).
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    pending = []
+    sigs = (signal.SIGINT, signal.SIGTERM)
+    old = {s: signal.getsignal(s) for s in sigs}
+    for s in sigs:
+        signal.signal(s, lambda signum, frame: pending.append(signum))
+    try:
+        yield
+    finally:
+        for s in sigs:
+            signal.signal(s, old[s])
+        for signum in pending[:1]:
+            handler = old[signum]
+            if callable(handler):
+                handler(signum, None)                 # e.g. raises KeyboardInterrupt
+            elif handler == signal.SIG_DFL:
+                signal.raise_signal(signum)
+
+
+__all__ = ["Options", "deferred_interrupts"]

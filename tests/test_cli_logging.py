@@ -46,7 +46,19 @@ def test_jit_compiler_lines_silent_unless_verbose(tmp_path):
     assert "gcc" not in quiet.stderr and "INFO:root" not in quiet.stderr
     env["XDG_CACHE_HOME"] = str(tmp_path / "cache2")
     loud = subprocess.run(args + ["-v"], env=env, capture_output=True, text=True, timeout=600)
-    assert loud.returncode == 0 and "gcc" in loud.stderr
+    # Does this stack's JIT log compiler lines at all?  (dolfinx 0.5's ffcx runs cffi verbosely on
+    # the root logger; 0.9's is silent.)  Probe it without fegran, with the root logger at INFO.
+    env["XDG_CACHE_HOME"] = str(tmp_path / "cache3")
+    probe = subprocess.run([sys.executable, "-c", (
+        "import logging; logging.basicConfig(level=logging.INFO)\n"
+        "from mpi4py import MPI; import ufl, dolfinx.fem, dolfinx.mesh\n"
+        "from fegran._dolfinx_compat import function_space\n"
+        "m = dolfinx.mesh.create_unit_interval(MPI.COMM_SELF, 2); V = function_space(m, 1)\n"
+        "u, v = ufl.TrialFunction(V), ufl.TestFunction(V); dolfinx.fem.form(u * v * ufl.dx)\n")],
+        env=env, capture_output=True, text=True, timeout=600)
+    assert probe.returncode == 0, probe.stderr
+    assert loud.returncode == 0
+    assert ("gcc" in loud.stderr) == ("gcc" in probe.stderr)     # -v shows what the JIT says, all of it
 
 
 def test_figure_modules_choose_no_backend():
