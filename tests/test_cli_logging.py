@@ -52,7 +52,7 @@ def test_jit_compiler_lines_silent_unless_verbose(tmp_path):
     probe = subprocess.run([sys.executable, "-c", (
         "import logging; logging.basicConfig(level=logging.INFO)\n"
         "from mpi4py import MPI; import ufl, dolfinx.fem, dolfinx.mesh\n"
-        "from fegran._dolfinx_compat import function_space\n"
+        "from fegran.base.dolfinx_compat import function_space\n"
         "m = dolfinx.mesh.create_unit_interval(MPI.COMM_SELF, 2); V = function_space(m, 1)\n"
         "u, v = ufl.TrialFunction(V), ufl.TestFunction(V); dolfinx.fem.form(u * v * ufl.dx)\n")],
         env=env, capture_output=True, text=True, timeout=600)
