@@ -67,7 +67,8 @@ def test_mass_integral_f1_is_the_mass_derivative(routes):
     a, _ = routes[0.030]
     st = shoot(L, 0.030, GROSS)
     Y = solve_stability(L, 0.030, GROSS, state=st, cells=400).Y_at
-    mass = lambda e: quad(lambda x: 1.0 / float(GROSS.z_of_psi(float(GROSS.psi(st.Z_at(x))) + e * float(Y(x)))),  # noqa: E731
+    num = lambda a: float(np.asarray(a).reshape(-1)[0])     # noqa: E731  (one-element arrays -> float)
+    mass = lambda e: quad(lambda x: 1.0 / num(GROSS.z_of_psi(num(GROSS.psi(st.Z_at(x))) + e * num(Y(x)))),  # noqa: E731
                           0.0, 1.0, epsabs=1e-13, epsrel=1e-12, limit=200, points=[1e-3, 1e-2, 0.1])[0]
     h = 1e-3 * float(GROSS.psi(st.z0))
     d1 = (mass(h) - mass(-h)) / (2 * h)
