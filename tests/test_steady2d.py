@@ -20,12 +20,16 @@ from petsc4py import PETSc
 
 import dolfinx.fem
 
-from fegran.base.dolfinx_compat import function_space
+from fegran.base.dolfinx_compat import function_space, has_real_space
 from fegran.base.errors import ConvergenceError, ParameterError
 from fegran.base.io import msh_to_xdmf, read_fields, read_json, read_mesh, write_state
 from fegran.base.mesh import grade
 from fegran.steady.problem import SteadyProblem
 from fegran.steady.solver import SteadySolver, amplitude_scalar
+
+#: the checks of the real-space multiplier run where the stack has one (dolfinx >= 0.9 with scifem)
+needs_real_space = pytest.mark.skipif(not has_real_space(), reason="this stack has no real function space "
+                                      "(dolfinx 0.5, or no scifem)")
 
 L, F_AREA = 12500.0, 0.030
 DELTA_BELOW = 0.7      # below Delta_c = 0.8412 (docs/model.md): the strip is the only state
@@ -165,6 +169,7 @@ def test_broken_state_lies_on_the_amplitude_parametrised_branch():
     assert q.Yc() == pytest.approx(yc, rel=1e-10) and q.mass_error() < 1e-10
 
 
+@needs_real_space
 @pytest.mark.parametrize("degree", [1, 2])
 def test_real_space_multiplier_gives_the_bordered_state(degree):
     """lam as a real-space unknown (dolfinx block forms) against the hand-bordered system.
@@ -173,10 +178,6 @@ def test_real_space_multiplier_gives_the_bordered_state(degree):
     border from the real space's dofmap; the bordered system adds a column
     and a row by hand): the broken state at Delta = 1.0 must agree to 1e-10.
     """
-    from fegran.base.dolfinx_compat import has_real_space
-
-    if not has_real_space():
-        pytest.skip("this stack has no real function space (dolfinx 0.5, or no scifem)")
     states = {}
     for mult in ("border", "real"):
         p = SteadyProblem(L, F_AREA, DELTA_ABOVE, nx=24 // degree, ny=12 // degree, degree=degree)
@@ -191,11 +192,8 @@ def test_real_space_multiplier_gives_the_bordered_state(degree):
     assert max(mb, mr) < 1e-10 and ir == ib                  # same Newton iterates, same count
 
 
+@pytest.mark.skipif(has_real_space(), reason="this stack has a real function space")
 def test_real_space_multiplier_is_refused_where_the_stack_has_none():
-    from fegran.base.dolfinx_compat import has_real_space
-
-    if has_real_space():
-        pytest.skip("this stack has a real function space")
     p = SteadyProblem(L, F_AREA, DELTA_BELOW, nx=8, ny=4)
     with pytest.raises(ParameterError, match="multiplier"):
         SteadySolver(p, multiplier="real")
@@ -416,12 +414,8 @@ def _cli(argv, n=1, timeout=300):
 
 
 @pytest.mark.mpi
-@pytest.mark.parametrize("multiplier", ["border", "real"])
+@pytest.mark.parametrize("multiplier", ["border", pytest.param("real", marks=needs_real_space)])
 def test_cli_json_serial_and_two_ranks_agree(tmp_path, multiplier):
-    from fegran.base.dolfinx_compat import has_real_space
-
-    if multiplier == "real" and not has_real_space():
-        pytest.skip("this stack has no real function space (dolfinx 0.5, or no scifem)")
     argv = ["--f", str(F_AREA), "--delta", str(DELTA_ABOVE), "--perturb", str(A_BROKEN), "--nx", "32",
             "--ny", "16", "--multiplier", multiplier, "--json"]
     runs = {}

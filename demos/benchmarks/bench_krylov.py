@@ -27,10 +27,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
 import sys
 import time
+
+from ranks import run_worker      # demos/benchmarks/ranks.py: the 1- and 2-rank driver
 
 CASE = dict(L=12500.0, f=0.030, delta=0.7, perturb=3.0)
 KSP_RTOL = "1e-10"      # fegran's Krylov presets solve each Newton system to this; so does the anchor
@@ -154,20 +154,13 @@ def main() -> int:
     if a.worker:
         worker(a.nx, a.presets)
         return 0
-    env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", OMPI_ALLOW_RUN_AS_ROOT="1",
-               OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1", OMPI_MCA_rmaps_base_oversubscribe="1")
     rows = []
     for n in a.ranks:
-        cmd = [sys.executable, os.path.abspath(__file__), "--worker", "--presets", *a.presets,
-               "--nx", *map(str, a.nx)]
-        if n > 1:
-            cmd = ["mpirun", "-n", str(n), *cmd]
         print(f"# {n} rank(s) ...", flush=True)
-        pr = subprocess.run(cmd, capture_output=True, text=True, env=env)
-        if pr.returncode != 0:
-            sys.stderr.write(pr.stderr[-3000:])
+        got = run_worker(__file__, ["--presets", *a.presets, "--nx", *map(str, a.nx)], n)
+        if got is None:
             return 1
-        rows += [json.loads(line) for line in pr.stdout.splitlines() if line.startswith("{")]
+        rows += got
 
     print(f"\nL = {CASE['L']:g}, f = {CASE['f']}, Delta = {CASE['delta']}, P1; anchor: Newton + GMRES/BoomerAMG "
           f"on nonlinear diffusion, same mesh; KSP rtol {KSP_RTOL}; seconds per SNES solve\n")

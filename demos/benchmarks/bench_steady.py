@@ -24,12 +24,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
 import sys
 import time
 
 import numpy as np
+
+from ranks import run_worker      # demos/benchmarks/ranks.py: the 1- and 2-rank driver
 
 CASE = dict(L=12500.0, f=0.030, delta=0.7, perturb=3.0)
 DEFAULT_NX = [32, 64, 128, 256]          # dofs ~ 1.1e3, 4.2e3, 1.7e4, 6.6e4 (P1, ny = nx/2)
@@ -101,21 +101,14 @@ def main():
         worker(nx_list, a.presets, a.degree, a.multipliers)
         return 0
 
-    env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", OMPI_ALLOW_RUN_AS_ROOT="1",
-               OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1", OMPI_MCA_rmaps_base_oversubscribe="1")
     rows = []
     for n in a.ranks:
-        cmd = [sys.executable, os.path.abspath(__file__), "--worker", "--degree", str(a.degree),
-               "--presets", *a.presets, "--multipliers", *a.multipliers, "--nx", *map(str, nx_list)]
-        if n > 1:
-            cmd = ["mpirun", "-n", str(n), *cmd]
         print(f"# running {n} rank(s): {len(nx_list)} meshes x {len(a.presets)} solvers ...", flush=True)
-        pr = subprocess.run(cmd, capture_output=True, text=True, env=env)
-        sys.stderr.write("".join(l + "\n" for l in pr.stderr.splitlines() if l.startswith("#")))
-        if pr.returncode != 0:
-            sys.stderr.write(pr.stderr[-3000:])
+        got = run_worker(__file__, ["--degree", str(a.degree), "--presets", *a.presets, "--multipliers",
+                                    *a.multipliers, "--nx", *map(str, nx_list)], n)
+        if got is None:
             return 1
-        rows += [json.loads(l) for l in pr.stdout.splitlines() if l.startswith("{")]
+        rows += got
 
     print(f"\nSteady 2D, P{a.degree}, L={CASE['L']:g} f={CASE['f']} Delta={CASE['delta']}, start strip + "
           f"{CASE['perturb']:g} * mode; seconds per SNES solve (setup and JIT excluded)\n")

@@ -54,9 +54,9 @@ def register(subparsers) -> None:
 
 def _validate(args):
     """All input checks, before anything is built or written (exit code 2 via ParameterError)."""
-    from fegran.base.dolfinx_compat import has_real_space
     from fegran.base.errors import ParameterError, require_positive
     from fegran.cli.guard import check_memory, check_mesh_file, check_out_dir, check_petsc_options, require_delta
+    from fegran.steady.solver import check_multiplier
     from fegran.strip.shooting import check_f
 
     crs, L = crs_and_L(args)
@@ -70,9 +70,7 @@ def _validate(args):
         raise ParameterError("beta", args.beta, "in [0, 10]")
     if not math.isfinite(args.perturb):
         raise ParameterError("perturb", args.perturb, "finite")
-    if args.multiplier == "real" and not has_real_space():
-        raise ParameterError("multiplier", "real", "'border' on this stack (a real function space needs "
-                             "dolfinx >= 0.9 with scifem)")
+    check_multiplier(args.multiplier)
     if args.max_it is not None and args.max_it < 1:
         raise ParameterError("max-it", args.max_it, ">= 1")
     if args.max_it is not None and args.max_it > 100000:

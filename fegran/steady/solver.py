@@ -83,7 +83,7 @@ import dolfinx.fem
 import dolfinx.fem.petsc
 
 from fegran.base.dolfinx_compat import (assemble_block_matrix, assemble_block_vector, block_matrix, block_vector,
-                              sparsity_graph)
+                                        has_real_space, sparsity_graph)
 from fegran.base.errors import ConvergenceError, ParameterError
 from fegran.base.petsc_options import Options
 from fegran.base.io import write_state          # a leaf module (dolfinx/meshio only), used for the failure dump
@@ -136,9 +136,7 @@ class BorderedAMG:
         inactive = self.solver.snes.getVIInactiveSet()
         idx = inactive.getIndices()
         start = P.getComm().tompi4py().exscan(len(idx)) or 0
-        pos = np.searchsorted(idx, full)
-        found = (pos < len(idx)) & (idx[np.minimum(pos, len(idx) - 1)] == full) if len(idx) else np.zeros(len(full), bool)
-        local = np.where(found, start + pos, -1)
+        local = np.where(np.isin(full, idx), start + np.searchsorted(idx, full), -1)
         return np.asarray(P.getComm().tompi4py().allreduce(local, op=MPI.MAX), dtype=PETSc.IntType)
 
     def setUp(self, pc: PETSc.PC) -> None:
@@ -426,10 +424,8 @@ class RealSpaceSystem:
     """
 
     def __init__(self, problem):
+        check_multiplier("real")
         forms = problem.real_space_forms()
-        if forms is None:
-            raise ParameterError("multiplier", "real", "'border' on this stack (no real function space: "
-                                 "it needs dolfinx >= 0.9 with scifem)")
         self.problem = problem
         self.comm: MPI.Comm = problem.comm
         self.lam_fn, self.L, self.a = forms
@@ -481,6 +477,16 @@ class RealSpaceSystem:
 
 #: How the multiplier lam enters Newton's system (``SteadySolver(multiplier=...)``).
 MULTIPLIERS = ("border", "real")
+
+
+def check_multiplier(multiplier: str) -> str:
+    """``multiplier`` itself, or ParameterError unless it is one of :data:`MULTIPLIERS` and this stack has it."""
+    if multiplier not in MULTIPLIERS:
+        raise ParameterError("multiplier", multiplier, " or ".join(MULTIPLIERS))
+    if multiplier == "real" and not has_real_space():
+        raise ParameterError("multiplier", "real", "'border' on this stack (a real function space needs "
+                             "dolfinx >= 0.9 with scifem)")
+    return multiplier
 
 
 def multiplier_scalar(problem) -> BorderScalar:
@@ -602,8 +608,7 @@ class SteadySolver:
                  extra_scalars: Sequence[BorderScalar] = (), multiplier: str = "border"):
         if preset not in PRESETS:
             raise ValueError(f"preset must be one of {sorted(PRESETS)}; got {preset!r}")
-        if multiplier not in MULTIPLIERS:
-            raise ParameterError("multiplier", multiplier, " or ".join(MULTIPLIERS))
+        check_multiplier(multiplier)
         self.problem = problem
         self.prefix = prefix
         self.failure_dir = failure_dir
