@@ -141,10 +141,11 @@ import dolfinx.mesh
 
 from fegran.base import dolfinx_compat as compat
 from fegran.base.clusters import PROMINENCE, count_clusters
-from fegran.base.mesh import DRIVING_WALL, driving_wall_tags, graded_box
+from fegran.base.mesh import driving_wall_tags, graded_box
 from fegran.base.petsc_options import Options
 from fegran.strip.shooting import StripState, shoot
 from fegran.evolve.config import EvolveConfig
+from fegran.evolve.forms import FrictionForms, with_grad
 
 log = logging.getLogger("fegran.evolve")
 
@@ -267,44 +268,11 @@ class Evolution:
         if isinstance(nt, np.ndarray):
             s = np.maximum(nt - self.cfg.nt_jam, 0.0) / (1.0 - nt)
             return self.P_strip * s * s
-        s = ufl.max_value(nt - self.nt_jam, 0.0) / (1.0 - nt)
-        return self.P_jam * s * s
+        return self.forms.jamming_pressure(nt)
 
     def _fields(self, u):
-        """Derived UFL fields of ``u = (nt, pi, q)``: dict with p, z, T, E and the CR functions."""
-        nt, pi, q = ufl.split(u)
-        p = ufl.exp(pi)
-        zv = ufl.variable(1.0 / nt)
-        t, F, Q, H = self.crs.ufl(zv)
-        t_z = ufl.diff(t, zv)                      # exact t'(z) from the CR set's formula
-        grad_p = p * ufl.grad(pi)
-        grad_z = -ufl.grad(nt) / nt**2
-        # q is the P1 interpolant of the jamming pressure (see _build_forms), so its
-        # gradient feels a node approaching close packing; a quadrature-point p_j would not
-        # thermal floor of a jammed core: the loss p^{3/2} Q becomes (p^{3/2} - chi p_f^{3/2}) Q,
-        # chi = q/(p + q) the contact share of the pressure (0 wherever nt <= nt_jam); the
-        # source chi p_f^{3/2} Q stays finite as p -> 0, so p returns to p_f from below
-        chi = q / (p + q)
-        loss = (p ** 1.5 - chi * self.p_floor ** 1.5) * Q
-        return dict(nt=nt, p=p, z=zv, t=t, F=F, Q=Q, H=H, t_z=t_z, grad_p=grad_p, grad_z=grad_z,
-                    T=p * t, E=p * t / zv, q=q, grad_ptot=grad_p + ufl.grad(q), loss=loss)
-
-    def _operators(self, u, phi, w):
-        """``G_n(u; phi) + G_E(u; w)`` of the module docstring."""
-        c = self._fields(u)
-        D, L = self.D, self.Lc
-        p, z = c["p"], c["z"]
-        J = ufl.sqrt(p) * (c["F"] * c["t"] / c["t_z"]) * c["grad_p"] + p ** 1.5 * c["F"] * c["grad_z"]
-        gpt = c["grad_ptot"]          # v = -D grad(p + q)/nt
-        Gn = D * ufl.inner(gpt, ufl.grad(phi)) * self.dx
-        # the source terms (pressure work v.grad p and the loss) are lumped (vertex rule):
-        # each node's energy balance then sees its own p, not that of a neighbour -- at the
-        # edge of a jammed core p drops by 1e3 across one cell, and a quadrature-point
-        # p^{3/2} or grad-p work from the gas side would swamp the core node's tiny E
-        GE = ufl.inner(D * (c["T"] + z * p) * gpt + J, ufl.grad(w)) * self.dx \
-            + (D * z * ufl.inner(gpt, c["grad_p"]) + L * c["loss"]) * w * self.dxL \
-            - ufl.sqrt(p) * c["H"] * w * self.ds(DRIVING_WALL)
-        return Gn + GE
+        """Derived UFL fields of ``u = (nt, pi, q)`` (:meth:`fegran.evolve.forms.FrictionForms.fields`)."""
+        return self.forms.fields(with_grad(u))
 
     def _build_forms(self):
         cfg, msh = self.cfg, self.msh
@@ -323,15 +291,19 @@ class Evolution:
         self.P_jam = dolfinx.fem.Constant(msh, sc(self.P_strip))
         self.p_floor = dolfinx.fem.Constant(msh, sc(cfg.p_floor * self.P_strip))
 
+        # the weak form is written once (fegran.evolve.forms), for the 2D gradient here
+        self.forms = FrictionForms(self.crs, D=self.D, L=self.Lc, nt_jam=self.nt_jam, P_jam=self.P_jam,
+                                   p_floor=self.p_floor)
+        fm = self.forms
+        tests = with_grad(ufl.TestFunctions(self.W))
         phi, w, r = ufl.TestFunctions(self.W)
+        u1, u0 = with_grad(self.u), with_grad(self.u_n)
         nt1, _, q1 = ufl.split(self.u)
-        nt0, _, _ = ufl.split(self.u_n)
         E1 = self._fields(self.u)["E"]
-        E0 = self._fields(self.u_n)["E"]
         # vertex rule: q_i = p_j(nt_i) at every node (an algebraic equation, no time derivative)
-        R = ((nt1 - nt0) * phi + (E1 - E0) * w + (q1 - self.jamming_pressure(nt1)) * r) * self.dxL \
-            + self.dt * (self.th * self._operators(self.u, phi, w)
-                         + (1.0 - self.th) * self._operators(self.u_n, phi, w))
+        R = (fm.storage(u1, tests) - fm.storage(u0, tests) + fm.algebraic(u1, tests)) * self.dxL \
+            + self.dt * (self.th * fm.operators(u1, tests, self.dx, self.dxL, self.ds)
+                         + (1.0 - self.th) * fm.operators(u0, tests, self.dx, self.dxL, self.ds))
         self.R_form = dolfinx.fem.form(R)
         # size of the lumped terms of R, for the round-off floor of the residual (step())
         self._scale_form = dolfinx.fem.form((abs(nt1) * phi + abs(E1) * w + abs(q1) * r) * self.dxL)

@@ -1,0 +1,360 @@
+r"""Dispersion relation of the strip: growth rates ``sigma(k)`` of lateral modes ``cos(k y)``.
+
+The time-dependent friction model of :mod:`fegran.evolve` (the same weak form,
+:class:`fegran.evolve.forms.FrictionForms`, the same unknowns ``(nt, pi, q)``,
+the same CR set and the same vertex-rule lumping) is linearised about its
+y-independent steady state, the strip, on the 1D graded mesh of the run's
+x-direction.  A perturbation ``du(x) cos(k y) e^{sigma t}`` of every field, tested
+with ``chi(x) cos(k y)``, gives after the y-average
+
+.. math::  \sigma\,B\,du = -A\,du,\qquad
+    B = \partial_u \int_h S(u)\cdot\chi,\quad
+    A = \partial_u \Big[G(u;\chi) + \int_h A_q(u)\,r\Big],
+
+a non-symmetric generalised eigenproblem with singular ``B`` (the jamming
+row ``q - p_j(nt)`` is algebraic).  The y-average is done by the gradient the
+forms are given: ``[c_0', 0]`` for the base state, ``[dc', k\,dc]`` for
+perturbations and tests, so ``cos^2`` and ``sin^2`` terms both average to 1/2
+(a common factor) and the mixed ones vanish.  ``ufl.derivative`` does the
+linearisation, so no equation is written twice.
+
+Base state.  The *discrete* strip of these forms on the same 1D mesh (the
+pseudo-transient Newton of :meth:`Dispersion._steady`: backward-Euler steps with
+``dt`` growing to 1e12, which keep the mass ``∫ nt = f`` exactly), not the
+interpolant of the shooting strip.  At ``sigma = 0`` and ``k > 0`` the density row
+``D ∫ grad_k(dP).grad_k(phi) = 0`` forces ``dP = d(p + q) = 0``, and the energy row
+becomes the linearised steady problem at fixed pressure: so the zero crossing
+``k_c`` is that of the steady linearised operator (the paper's (F130)-(F150))
+on this mesh, for every ``D``, and converges to the shooting ``k_c`` as h^2.
+
+``k = 0``.  The mass ``∫ nt`` is conserved, and the strips form a family in
+``f``: ``sigma = 0`` with the eigenvector ``d(strip)/df`` (nonzero mass).  Every
+other mode of ``k = 0`` has zero mass (``sigma ∫ dnt = 0``).  At fixed mass this
+mode is not admissible, so :meth:`Dispersion.sigma` drops at ``k = 0`` the one
+eigenpair whose density carries mass (the lumped ``∫ dnt`` relative to the
+vector's size above 1e-6).  For small ``k > 0`` it is the branch that becomes
+the lateral instability, ``sigma ~ k^2``.
+
+Eigen solver: SLEPc Krylov-Schur, shift-and-invert at a target ``tau`` with
+``EPS_TARGET_REAL``; ``tau`` starts above zero and is moved above the largest
+real part found until the leading eigenvalue no longer changes, so the
+eigenvalues nearest ``tau`` in real part are those of largest real part
+(checked against a dense QZ of the same pencil in ``tests/test_dispersion.py``).
+
+Another time-dependent model (e.g. an inertial one) plugs in through
+``model=``: a factory ``model(mesh, crs, L, D, strip, **options)`` returning
+an object with ``n_fields``, ``storage``, ``operators``, ``algebraic`` and
+``strip_guess`` (see :func:`friction_model`); field 0 must be the density.
+"""
+from __future__ import annotations
+
+import logging
+import math
+from typing import Callable, List, Optional, Union
+
+import numpy as np
+import ufl
+from mpi4py import MPI
+from petsc4py import PETSc
+from scipy.optimize import brentq, minimize_scalar
+from slepc4py import SLEPc
+
+import dolfinx.fem
+import dolfinx.fem.petsc
+
+from fegran.base import dolfinx_compat as compat
+from fegran.base.errors import ConvergenceError, ParameterError, require_positive
+from fegran.base.mesh import driving_wall_tags, graded_interval
+from fegran.constitutive.relations import CRSet, get_crs
+from fegran.strip.shooting import StripState, check_f, shoot
+from fegran.evolve.forms import FrictionForms
+
+log = logging.getLogger("fegran.evolve")
+
+
+def friction_model(mesh, crs: CRSet, L: float, D: float, strip: StripState, nt_jam: float = 0.995,
+                   p_floor: float = 1e-3) -> FrictionForms:
+    """The friction model's forms on ``mesh`` with the constants of :class:`fegran.evolve.model.Evolution`."""
+    sc = PETSc.ScalarType
+    P = 1.0 / (L * strip.lam)
+    c = lambda v: dolfinx.fem.Constant(mesh, sc(v))
+    fm = FrictionForms(crs, D=c(D), L=c(L), nt_jam=c(nt_jam), P_jam=c(P), p_floor=c(p_floor * P))
+    fm.strip_guess = lambda x: [1.0 / strip.Z_at(x[0]), np.full(x.shape[1], math.log(P)),
+                                np.zeros(x.shape[1])]
+    return fm
+
+
+def _g0(c):
+    """Gradient of a y-independent base field."""
+    return ufl.as_vector([c.dx(0), 0.0])
+
+
+class Dispersion:
+    """The friction model linearised about the strip state, lateral modes ``cos(k y)``.
+
+    ``L`` is the CR set's own coefficient (as in :class:`fegran.evolve.config.EvolveConfig`);
+    ``cells, beta`` the graded 1D mesh (use the evolve run's ``nx, beta`` to compare with it);
+    ``degree`` must be 1 (the vertex-rule lumping of the model is the P1 one).
+    ``model_options`` go to ``model`` (friction model: ``nt_jam``, ``p_floor``), except
+    ``quad_degree`` (of the flux terms, default 4 as in evolve).
+    """
+
+    def __init__(self, L: float, f: float, crs: Optional[CRSet] = None, D: float = 1.0, cells: int = 400,
+                 degree: int = 1, beta: float = 3.0, model: Callable = friction_model, tol: float = 1e-12,
+                 **model_options):
+        crs = get_crs() if crs is None else crs
+        require_positive("L", L)
+        check_f(L, f, crs)
+        require_positive("D", D)
+        if not (isinstance(cells, (int, np.integer)) and cells >= 2):
+            raise ParameterError("cells", cells, "an integer >= 2")
+        if degree != 1:
+            raise ParameterError("degree", degree, "1 (the model's vertex-rule lumping is P1)")
+        self.L, self.f, self.crs, self.D, self.cells, self.degree, self.beta = L, f, crs, D, int(cells), 1, beta
+        self.tol = tol
+        qd = int(model_options.pop("quad_degree", 4))
+        self.strip = shoot(L, f, crs)
+        self.mesh = graded_interval(cells, beta, comm=MPI.COMM_SELF)
+        self.model = model(self.mesh, crs, L, D, self.strip, **model_options)
+        n = self.model.n_fields
+        self.W = compat.mixed_lagrange_space(self.mesh, n, 1)
+        self.dx = ufl.Measure("dx", domain=self.mesh, metadata={"quadrature_degree": qd})
+        self.dxL = compat.vertex_measure(self.mesh)
+        self.ds = ufl.Measure("ds", domain=self.mesh, subdomain_data=driving_wall_tags(self.mesh),
+                              metadata={"quadrature_degree": qd})
+        self.map_n = np.asarray(self.W.sub(0).collapse()[1], dtype=np.int32)
+        self.u0 = dolfinx.fem.Function(self.W)
+        self.k = dolfinx.fem.Constant(self.mesh, PETSc.ScalarType(0.0))
+        self._steady()
+        self._build_pencil()
+        self._cache = {}
+
+    # -- the strip of the discrete model -------------------------------------------
+    def _steady(self) -> None:
+        """Discrete strip: backward-Euler steps of the 1D (k = 0) model with dt -> 1e12 (mass exact)."""
+        fm, W = self.model, self.W
+        comps = []
+        for i in range(fm.n_fields):
+            Vi, mi = W.sub(i).collapse()
+            gi = dolfinx.fem.Function(Vi)
+            gi.interpolate(lambda x, i=i: fm.strip_guess(x)[i])
+            self.u0.x.array[np.asarray(mi)] = gi.x.array
+        # scale the density to the discrete mass f (as Evolution.set_initial_state does)
+        mass = dolfinx.fem.form(ufl.split(self.u0)[0] * self.dxL)
+        self.u0.x.array[self.map_n] *= self.f / dolfinx.fem.assemble_scalar(mass)
+        u_old = dolfinx.fem.Function(W)
+        dt = dolfinx.fem.Constant(self.mesh, PETSc.ScalarType(1.0))
+        U = [(c, _g0(c)) for c in ufl.split(self.u0)]
+        Uo = [(c, _g0(c)) for c in ufl.split(u_old)]
+        T = [(c, _g0(c)) for c in ufl.TestFunctions(W)]
+        R = (fm.storage(U, T) - fm.storage(Uo, T) + dt * fm.algebraic(U, T)) * self.dxL \
+            + dt * fm.operators(U, T, self.dx, self.dxL, self.ds)
+        Rf = dolfinx.fem.form(R)
+        Jf = dolfinx.fem.form(ufl.derivative(R, self.u0, ufl.TrialFunction(W)))
+        Gf = dolfinx.fem.form(fm.operators(U, T, self.dx, self.dxL, self.ds) + fm.algebraic(U, T) * self.dxL)
+        b = dolfinx.fem.petsc.create_vector(Rf)
+        A = dolfinx.fem.petsc.create_matrix(Jf)
+        ksp = PETSc.KSP().create(MPI.COMM_SELF)
+        ksp.setType("preonly")
+        ksp.getPC().setType("lu")
+        dx_vec = A.createVecRight()
+        x = compat.petsc_vec(self.u0)
+        self.steady_history = []
+        for dtv in (1e-2, 1e0, 1e2, 1e4, 1e6, 1e9, 1e12):
+            dt.value = dtv
+            u_old.x.array[:] = self.u0.x.array
+            for it in range(30):
+                with b.localForm() as bl:
+                    bl.set(0.0)
+                dolfinx.fem.petsc.assemble_vector(b, Rf)
+                A.zeroEntries()
+                dolfinx.fem.petsc.assemble_matrix(A, Jf)
+                A.assemble()
+                ksp.setOperators(A)
+                ksp.solve(b, dx_vec)
+                step = dx_vec.array
+                x.array[:] -= step
+                if not np.all(np.isfinite(x.array)):
+                    raise ConvergenceError("discrete strip: Newton produced a non-finite iterate",
+                                           history=self.steady_history)
+                rel = float(np.max(np.abs(step)) / max(1.0, np.max(np.abs(x.array))))
+                if rel < 1e-13:
+                    break
+            self.steady_history.append({"dt": dtv, "newton_its": it + 1, "last_step": rel})
+        g = dolfinx.fem.petsc.assemble_vector(Gf)
+        self.steady_residual = float(g.norm())
+        ksp.destroy()
+        nt = self.u0.x.array[self.map_n]
+        #: the jamming field is zero on the strip unless its densest node passes nt_jam
+        self.q_active = bool(np.max(nt) > float(getattr(self.model, "nt_jam").value)) \
+            if hasattr(self.model, "nt_jam") else False
+        if self.q_active:
+            log.warning("the strip's densest node nt = %.6f is above nt_jam: the jamming field enters "
+                        "the linearisation", float(np.max(nt)))
+
+    # -- the pencil -------------------------------------------------------------------
+    def _build_pencil(self) -> None:
+        fm, W, k = self.model, self.W, self.k
+        du = dolfinx.fem.Function(W)              # zero: the linearisation point is u0
+        gk = lambda c: ufl.as_vector([c.dx(0), k * c])
+        U = [(c0 + c1, _g0(c0) + gk(c1)) for c0, c1 in zip(ufl.split(self.u0), ufl.split(du))]
+        T = [(c, gk(c)) for c in ufl.TestFunctions(W)]
+        trial = ufl.TrialFunction(W)
+        a = fm.operators(U, T, self.dx, self.dxL, self.ds) + fm.algebraic(U, T) * self.dxL
+        m = fm.storage(U, T) * self.dxL
+        self._a = dolfinx.fem.form(-ufl.derivative(a, du, trial))
+        self._m = dolfinx.fem.form(ufl.derivative(m, du, trial))
+        self.A = dolfinx.fem.petsc.create_matrix(self._a)
+        self.B = dolfinx.fem.petsc.assemble_matrix(self._m)
+        self.B.assemble()
+        # lumped mass weights of the density dofs: the k = 0 mass-mode test
+        wv = dolfinx.fem.petsc.assemble_vector(dolfinx.fem.form(ufl.TestFunctions(W)[0] * self.dxL))
+        self._w_mass = wv.array[self.map_n].copy()
+
+    def matrices(self, k: float):
+        """``(A, B)`` of ``A x = sigma B x`` at ``k`` (PETSc; ``A`` is reassembled in place)."""
+        self.k.value = float(k)
+        self.A.zeroEntries()
+        dolfinx.fem.petsc.assemble_matrix(self.A, self._a)
+        self.A.assemble()
+        return self.A, self.B
+
+    def _eps(self, tau: float, nev: int):
+        eps = SLEPc.EPS().create(MPI.COMM_SELF)
+        eps.setOperators(self.A, self.B)
+        eps.setProblemType(SLEPc.EPS.ProblemType.GNHEP)
+        eps.setDimensions(nev, PETSc.DECIDE)
+        eps.setTarget(tau)
+        eps.setWhichEigenpairs(SLEPc.EPS.Which.TARGET_REAL)
+        st = eps.getST()
+        st.setType(SLEPc.ST.Type.SINVERT)
+        st.setShift(tau)
+        ksp = st.getKSP()
+        ksp.setType("preonly")
+        ksp.getPC().setType("lu")
+        eps.setTolerances(self.tol, 1000)
+        eps.solve()
+        vr, vi = self.A.createVecRight(), self.A.createVecRight()
+        out = []
+        for i in range(eps.getConverged()):
+            lam = eps.getEigenpair(i, vr, vi)
+            out.append((complex(lam), vr.array.copy(), vi.array.copy()))
+        eps.destroy()
+        return out
+
+    def _mass_share(self, vr: np.ndarray, vi: np.ndarray) -> float:
+        n = vr[self.map_n] + 1j * vi[self.map_n]
+        return float(abs(np.dot(self._w_mass, n)) / (np.sum(self._w_mass) * np.max(np.abs(n)) + 1e-300))
+
+    def eigenpairs(self, k: float, nev: int = 1):
+        """The ``nev`` eigenpairs ``(sigma, vector)`` of largest real part at ``k`` (mass mode dropped at k = 0)."""
+        if not (math.isfinite(k) and k >= 0):
+            raise ParameterError("k", k, ">= 0 (finite)")
+        self.matrices(k)
+        want = nev + 2
+        tau = 1e-3 * self.D + 1e-6
+        lead_prev = None
+        for sweep in range(12):
+            pairs = self._eps(tau, want)
+            if k == 0.0:
+                pairs = [p for p in pairs if self._mass_share(p[1], p[2]) < 1e-6]
+            if len(pairs) < min(nev, 1):
+                raise ConvergenceError(f"SLEPc found no eigenpair at k = {k:g} (target {tau:g})",
+                                       history=[{"target": tau}])
+            pairs.sort(key=lambda p: -p[0].real)
+            lead = pairs[0][0].real
+            if lead < tau and lead_prev is not None and abs(lead - lead_prev) <= 1e-10 * max(1.0, abs(lead)):
+                break
+            lead_prev = lead
+            tau = lead + max(abs(lead), 1e-3 * self.D) + 1e-6
+        else:
+            raise ConvergenceError(f"the leading eigenvalue at k = {k:g} did not settle", history=[])
+        return [(p[0], p[1] + 1j * p[2]) for p in pairs[:nev]]
+
+    def sigma(self, k: float, nev: int = 1) -> Union[complex, List[complex]]:
+        """Leading growth rate(s) at ``k``, largest real part first (``nev = 1``: one complex)."""
+        s = [p[0] for p in self.eigenpairs(k, nev)]
+        return s[0] if nev == 1 else s
+
+    def _sr(self, k: float) -> float:
+        k = float(k)
+        if k not in self._cache:
+            self._cache[k] = self.sigma(k)
+        return self._cache[k].real
+
+    def curve(self, k: np.ndarray) -> dict:
+        """``{"k", "sigma" (leading real part), "sigma_imag"}`` on the given k values."""
+        k = np.asarray(k, dtype=float)
+        s = [self.sigma(float(kk)) for kk in k]
+        for kk, ss in zip(k, s):
+            self._cache[float(kk)] = ss
+        return {"k": k, "sigma": np.array([x.real for x in s]), "sigma_imag": np.array([x.imag for x in s])}
+
+    def _bracket(self) -> Optional[tuple]:
+        """``(k_lo, k_hi)`` with sigma(k_lo) > 0 > sigma(k_hi), or None (stable at every k scanned)."""
+        if not hasattr(self, "_brk"):
+            from fegran.strip.stability import sigma_min
+            # scale of k_c: the steady operator's (any method; only to place the scan)
+            try:
+                s1 = sigma_min(self.L, self.f, self.crs, method="chebyshev")
+            except Exception:
+                s1 = -1.0
+            k_ref = math.sqrt(-s1) if s1 < 0 else 1.0
+            ks = k_ref * np.array([0.05, 0.2, 0.5, 0.8, 0.95, 1.05, 1.2, 1.6, 2.5, 4.0])
+            vals = [self._sr(kk) for kk in ks]
+            self._brk = None
+            for i in range(len(ks) - 1, 0, -1):
+                if vals[i - 1] > 0 >= vals[i]:
+                    self._brk = (ks[i - 1], ks[i])
+                    break
+        return self._brk
+
+    def k_c(self) -> Optional[float]:
+        """``sigma(k_c) = 0`` (Brent's root in k); None where the strip is stable."""
+        br = self._bracket()
+        if br is None:
+            return None
+        return float(brentq(self._sr, br[0], br[1], xtol=1e-14, rtol=1e-15, maxiter=200))
+
+    def k_max(self) -> tuple:
+        """``(k_max, sigma_max)``: the maximum of the leading real rate over ``k > 0`` (Brent)."""
+        br = self._bracket()
+        hi = br[1] if br is not None else 4.0
+        ks = np.linspace(hi / 40, hi, 40)
+        vals = np.array([self._sr(kk) for kk in ks])
+        i = int(np.argmax(vals))
+        if i == 0:           # stable strip: the slowest decay is at k -> 0 (the mass branch)
+            return float(ks[0]), float(vals[0])
+        lo_, hi_ = ks[max(i - 1, 0)], ks[min(i + 1, len(ks) - 1)]
+        r = minimize_scalar(lambda kk: -self._sr(kk), bounds=(lo_, hi_), method="bounded",
+                            options={"xatol": 1e-10 * hi})
+        return float(r.x), float(-r.fun)
+
+    def modes(self, delta: float, m_max: Optional[int] = None) -> dict:
+        """Admissible modes ``k_m = m pi/Delta`` (m >= 1) with their rates, and the fastest one."""
+        require_positive("delta", delta)
+        if m_max is None:
+            kc = self.k_c()
+            m_max = max(3, int(math.ceil((kc if kc else 1.0) * delta / math.pi)) + 1)
+        if not (isinstance(m_max, (int, np.integer)) and m_max >= 1):
+            raise ParameterError("m_max", m_max, "an integer >= 1")
+        rows = []
+        for m in range(1, m_max + 1):
+            km = m * math.pi / delta
+            s = self.sigma(km)
+            rows.append({"m": m, "k": km, "sigma": s.real, "sigma_imag": s.imag})
+        fastest = max(rows, key=lambda r: r["sigma"])
+        return {"modes": rows, "fastest_mode": dict(fastest)}
+
+    def mode_shape(self, k: float):
+        """The leading eigenvector at ``k`` as nodal arrays (x sorted): ``x, dnt`` (real part, max |dnt| = 1)."""
+        (s, v), = self.eigenpairs(k, 1)
+        Vn = self.W.sub(0).collapse()[0]
+        x = Vn.tabulate_dof_coordinates()[:, 0]
+        dn = v[self.map_n]
+        dn = (dn / dn[np.argmax(np.abs(dn))]).real
+        o = np.argsort(x)
+        return x[o], dn[o]
+
+
+__all__ = ["Dispersion", "friction_model"]
