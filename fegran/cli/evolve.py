@@ -37,7 +37,8 @@ def _config(args):
             raise ParameterError(name, v, "an integer >= 2")
     cfg = EvolveConfig(L=L, f=args.f, delta=delta, crs=crs, nx=args.nx, ny=args.ny, beta=args.beta,
                        theta=args.theta, D=args.D, init=args.init, noise=args.noise, seed=args.seed,
-                       dt0=args.dt0, dt_max=args.dt_max, rtol=args.rtol, adaptive=not args.fixed_dt)
+                       dt0=args.dt0, dt_max=args.dt_max, rtol=args.rtol, adaptive=not args.fixed_dt,
+                       init_mode=args.init_mode, init_amplitude=args.init_amplitude)
     return cfg.validate()
 
 
@@ -127,6 +128,8 @@ def cmd_evolve(args) -> int:
     d["series"] = d["series_csv"]
     d.update({"L": float(args.L), "L_crs": cfg.L, "f": cfg.f, "delta": cfg.delta, "crs": cfg.crs.name,
               "nx": cfg.nx, "ny": cfg.ny, "theta": cfg.theta, "seed": cfg.seed})
+    if cfg.init_mode is not None:       # the mode's amplitude in the series: its fitted rate
+        d["mode"] = _mode_fit(runner, evo, cfg)
     d.pop("snapshots")
     d["n_snapshots"] = len(res.snapshots)
     emit(args, d, human=lambda r: (f"t = {r['t_end']:.6g} after {r['steps']} steps ({r['rejected']} rejected), "
@@ -136,6 +139,22 @@ def cmd_evolve(args) -> int:
                                    f"{r['steps_per_second']:.2f} steps/s, wall {r['wall_time']:.1f} s; "
                                    f"series in {r['series']}"))
     return 0
+
+
+def _mode_fit(runner, evo, cfg) -> dict:
+    """``sigma`` of the started mode (dispersion relation, this x-mesh) and the rate fitted to the run."""
+    import math
+
+    from fegran.evolve.growth import fit_growth_rate
+
+    t = [r["t"] for r in runner.series]
+    a = [r["mode_amplitude"] for r in runner.series]
+    out = {"m": cfg.init_mode, "k": cfg.init_mode * math.pi / cfg.delta, "sigma": evo.mode_sigma.real,
+           "sigma_imag": evo.mode_sigma.imag, "sigma_fit": None, "fit": None}
+    if len(t) >= 4:
+        fit = fit_growth_rate(t, a, t_min=0.1 * t[-1])
+        out.update({"sigma_fit": fit["rate"], "fit": fit, "rel_diff": (fit["rate"] - out["sigma"]) / abs(out["sigma"])})
+    return out
 
 
 def _ck_time(state_json: Path) -> str:
@@ -178,6 +197,11 @@ def register(subparsers) -> None:
     p.add_argument("--init", choices=["strip", "uniform"], default="strip", help="initial density before noise")
     p.add_argument("--noise", type=float, default=1e-2, help="RMS relative amplitude of the initial noise")
     p.add_argument("--seed", type=int, default=0, help="noise seed")
+    p.add_argument("--init-mode", type=int, default=None, metavar="M",
+                   help="instead of noise: the strip plus its lateral eigenmode cos(M pi y/Delta) "
+                        "(fegran dispersion on this x-mesh); the JSON gets the mode's fitted rate")
+    p.add_argument("--init-amplitude", type=float, default=1e-3,
+                   help="with --init-mode: the mode's largest relative density perturbation")
     p.add_argument("--dt0", type=float, default=1e-4, help="first time step")
     p.add_argument("--dt-max", type=float, default=1000.0, help="largest time step")
     p.add_argument("--rtol", type=float, default=1e-3, help="local-error tolerance of the step control")

@@ -34,6 +34,9 @@ class EvolveConfig:
     D: float = 1.0               #: friction mobility (steady states do not depend on it)
     init: str = "strip"          #: "strip" (1/Z(x) of fegran.strip.shooting.shoot) or "uniform" (nt = f)
     noise: float = 1e-2          #: RMS relative amplitude of the initial noise (noise_field)
+    #: instead of noise: the strip plus one lateral eigenmode cos(m pi y/Delta) (fegran.evolve.growth)
+    init_mode: Optional[int] = None
+    init_amplitude: float = 1e-3  #: its largest relative density perturbation max|dnt/nt|
     seed: int = 0                #: noise seed
     dt0: float = 1e-4            #: first time step
     dt_min: float = 1e-10
@@ -66,6 +69,13 @@ class EvolveConfig:
             raise ParameterError("theta", self.theta, "in [0.5, 1] (0.5: Crank-Nicolson, 1: backward Euler)")
         if self.init not in ("strip", "uniform"):
             raise ParameterError("init", self.init, "'strip' or 'uniform'")
+        if self.init_mode is not None:
+            if not (isinstance(self.init_mode, (int, np.integer)) and 1 <= self.init_mode <= self.ny // 2):
+                raise ParameterError("init_mode", self.init_mode, f"an integer in [1, ny/2 = {self.ny // 2}]")
+            if self.init != "strip":
+                raise ParameterError("init", self.init, "'strip' with init_mode (a mode of the strip)")
+        if not (0.0 < self.init_amplitude <= 0.1):
+            raise ParameterError("init_amplitude", self.init_amplitude, "in (0, 0.1]")
         if not (0.0 <= self.noise < 0.5):
             raise ParameterError("noise", self.noise, "in [0, 0.5)")
         for name in ("D", "dt0", "dt_min", "dt_max", "rtol"):

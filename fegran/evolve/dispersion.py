@@ -70,6 +70,7 @@ from fegran.strip.shooting import StripState, check_f, shoot
 from fegran.evolve.forms import FrictionForms
 
 log = logging.getLogger("fegran.evolve")
+_LU = "mumps" if PETSc.Sys.hasExternalPackage("mumps") else "superlu"
 
 
 def friction_model(mesh, crs: CRSet, L: float, D: float, strip: StripState, nt_jam: float = 0.995,
@@ -157,6 +158,7 @@ class Dispersion:
         ksp = PETSc.KSP().create(MPI.COMM_SELF)
         ksp.setType("preonly")
         ksp.getPC().setType("lu")
+        ksp.getPC().setFactorSolverType(_LU)
         dx_vec = A.createVecRight()
         x = compat.petsc_vec(self.u0)
         self.steady_history = []
@@ -231,7 +233,9 @@ class Dispersion:
         st.setShift(tau)
         ksp = st.getKSP()
         ksp.setType("preonly")
-        ksp.getPC().setType("lu")
+        pc = ksp.getPC()
+        pc.setType("lu")
+        pc.setFactorSolverType(_LU)          # a pivoting LU: A - tau B has zero diagonal entries
         eps.setTolerances(self.tol, 1000)
         eps.solve()
         vr, vi = self.A.createVecRight(), self.A.createVecRight()
@@ -263,7 +267,9 @@ class Dispersion:
                                        history=[{"target": tau}])
             pairs.sort(key=lambda p: -p[0].real)
             lead = pairs[0][0].real
-            if lead < tau and lead_prev is not None and abs(lead - lead_prev) <= 1e-10 * max(1.0, abs(lead)):
+            # settled: relative to the rate, or (near sigma = 0) to the scale of the spectrum found
+            scale = max(abs(p[0]) for p in pairs)
+            if lead < tau and lead_prev is not None and abs(lead - lead_prev) <= 1e-9 * abs(lead) + 1e-11 * scale:
                 break
             lead_prev = lead
             tau = lead + max(abs(lead), 1e-3 * self.D) + 1e-6
@@ -345,6 +351,26 @@ class Dispersion:
             rows.append({"m": m, "k": km, "sigma": s.real, "sigma_imag": s.imag})
         fastest = max(rows, key=lambda r: r["sigma"])
         return {"modes": rows, "fastest_mode": dict(fastest)}
+
+    def nodal(self, k: Optional[float] = None) -> dict:
+        """Nodal arrays on the sorted 1D nodes: ``x``, the base state and (given ``k``) the leading mode.
+
+        ``{"x", "base": {name: array}, "mode": {name: array}, "sigma"}``; the mode (real part;
+        the leading rate is real wherever we met it) is scaled so that ``max |dnt/nt_0| = 1``.
+        """
+        Vn, _ = self.W.sub(0).collapse()
+        x = Vn.tabulate_dof_coordinates()[:, 0]
+        o = np.argsort(x)
+        maps = [np.asarray(self.W.sub(i).collapse()[1], dtype=np.int32) for i in range(self.model.n_fields)]
+        names = getattr(self.model, "names", tuple(f"u{i}" for i in range(self.model.n_fields)))
+        out = {"x": x[o], "base": {nm: self.u0.x.array[mp][o] for nm, mp in zip(names, maps)}}
+        if k is not None:
+            (s, v), = self.eigenpairs(k, 1)
+            rel = v[maps[0]] / self.u0.x.array[maps[0]]
+            v = v / rel[np.argmax(np.abs(rel))]
+            out["mode"] = {nm: v[mp].real[o] for nm, mp in zip(names, maps)}
+            out["sigma"] = s
+        return out
 
     def mode_shape(self, k: float):
         """The leading eigenvector at ``k`` as nodal arrays (x sorted): ``x, dnt`` (real part, max |dnt| = 1)."""

@@ -462,6 +462,8 @@ class Evolution:
             n, peaks = count_clusters(rho, prominence)
             out["n_clusters"] = n
             out["cluster_y"] = [float(self.y_lines[i]) for i in peaks]
+            if self.cfg.init_mode is not None:
+                out["mode_amplitude"] = self.mode_amplitude(self.cfg.init_mode, allnt)
         out = self.comm.bcast(out, root=0)
         return out
 
@@ -491,6 +493,8 @@ class Evolution:
         plus the noise.
         """
         cfg = self.cfg
+        if cfg.init_mode is not None:
+            return self._set_mode_state()
         xi = noise_field(cfg.delta, cfg.seed)
         strip = self.strip
 
@@ -509,6 +513,49 @@ class Evolution:
         a[self.map_q] = self.jamming_pressure(a[self.map_n])
         self.u.x.scatter_forward()
         self.u_n.x.array[:] = self.u.x.array
+
+    def _set_mode_state(self) -> None:
+        """The discrete strip of this x-mesh plus ``a cos(m pi y/Delta)`` times its leading eigenvector.
+
+        Both come from :class:`fegran.evolve.dispersion.Dispersion` on the run's own x-mesh
+        (``nx``, ``beta``, P1, the same lumping), so the run starts on one eigenmode of its own
+        linearisation: no transient of the other x-modes, a clean exponential from t = 0.  The
+        mode is scaled so that ``max |dnt/nt| = init_amplitude``; ``nt`` and ``log p`` are
+        perturbed, ``q`` follows ``nt``.  No noise is added.
+        """
+        from fegran.evolve.dispersion import Dispersion
+
+        cfg = self.cfg
+        k = cfg.init_mode * math.pi / cfg.delta
+        disp = Dispersion(cfg.L, cfg.f, cfg.crs, D=cfg.D, cells=cfg.nx, beta=cfg.beta, nt_jam=cfg.nt_jam,
+                          p_floor=cfg.p_floor, quad_degree=cfg.quad_degree)
+        nd = disp.nodal(k)
+        #: the dispersion relation's rate of the started mode, on this x-mesh
+        self.mode_sigma = nd["sigma"]
+        a = self.u.x.array
+        for name, mp in (("nt", self.map_n), ("pi", self.map_p)):
+            V, _ = self.W.sub(0 if name == "nt" else 1).collapse()
+            c = V.tabulate_dof_coordinates()
+            cy = np.cos(k * c[:, 1])
+            a[mp] = np.interp(c[:, 0], nd["x"], nd["base"][name]) \
+                + cfg.init_amplitude * np.interp(c[:, 0], nd["x"], nd["mode"][name]) * cy
+        a[self.map_q] = self.jamming_pressure(a[self.map_n])
+        self.u.x.scatter_forward()
+        self.u_n.x.array[:] = self.u.x.array
+
+    def mode_amplitude(self, m: int, all_nt: Optional[np.ndarray] = None) -> Optional[float]:
+        """``A_m = (2/Delta) ∫ rho(y) cos(m pi y/Delta) dy``, ``rho = ∫ nt dx`` (rank 0; trapezoid in y).
+
+        On the uniform y-lines the trapezoid sum of ``cos(m pi y/Delta)`` vanishes exactly, so the
+        y-independent strip contributes nothing: ``A_m`` is the projection of ``nt - strip``.
+        """
+        all_nt = self._gather_owned(self.nt_owned()) if all_nt is None else all_nt
+        if self.comm.rank != 0:
+            return None
+        rho = self.lateral_profile(all_nt)
+        g = rho * np.cos(m * math.pi * self.y_lines / self.cfg.delta)
+        h = self.cfg.delta / self.cfg.ny
+        return float(2.0 / self.cfg.delta * h * (np.sum(g) - 0.5 * (g[0] + g[-1])))
 
     # -- stepping ------------------------------------------------------------
     def step(self, dt: float) -> StepResult:

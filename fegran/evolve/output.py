@@ -86,10 +86,11 @@ def _csv_field(v) -> str:
 
 def _write_series(out: Path, series: List[dict]) -> Tuple[Path, Path]:
     csv = out / "series.csv"
-    lines = [",".join(SERIES_KEYS)] + [",".join(_csv_field(r[k]) for k in SERIES_KEYS) for r in series]
+    keys = SERIES_KEYS + (["mode_amplitude"] if series and "mode_amplitude" in series[0] else [])
+    lines = [",".join(keys)] + [",".join(_csv_field(r[k]) for k in keys) for r in series]
     write_text_atomic(csv, "\n".join(lines) + "\n")
     js = out / "series.json"
-    write_text_atomic(js, dumps({k: [r[k] for r in series] for k in SERIES_KEYS}))
+    write_text_atomic(js, dumps({k: [r[k] for r in series] for k in keys}))
     return csv, js
 
 
@@ -147,6 +148,8 @@ class Output:
         self.max_drift = max(self.max_drift, drift)
         row = {"step": self.step_no, "t": self.t, "dt": dt, "Yc": dg["Yc"], "n_clusters": dg["n_clusters"],
                "z_min": dg["z_min"], "mass": dg["mass"], "rate": rate, "newton_its": its}
+        if "mode_amplitude" in dg:          # runs started on one lateral mode (init_mode)
+            row["mode_amplitude"] = dg["mode_amplitude"]
         self.series.append(row)
         return dg
 

@@ -339,4 +339,8 @@ STAGES: List[Stage] = [
           title="Fig. 4: coarsening at Delta = 5"),
 ]
 
-
+# issue 11, sections 1 and 3: the dispersion relation and critical slowing down (own module)
+from fegran.reproduce.dynamics import DYNAMICS_KEYS, DYNAMICS_SETTINGS, stage_dynamics  # noqa: E402
+for _mode, _s in DYNAMICS_SETTINGS.items():
+    SETTINGS[_mode].update(_s)
+STAGES.append(Stage("dynamics", stage_dynamics, DYNAMICS_KEYS, title="Dispersion relation and critical slowing down"))

@@ -1,0 +1,79 @@
+"""Figures of the linear dynamics: the dispersion relation sigma(k) and critical slowing down."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional, Sequence, Union
+
+import numpy as np
+
+from fegran.figures.base import _savefig_atomic, _title, crs_label, new_figure
+
+PathLike = Union[str, Path]
+
+
+def dispersion_png(res: dict, path: PathLike, dpi: int = 150) -> Path:
+    """``sigma(k)`` (leading real rate; its imaginary part dashed where nonzero), ``k_c``, ``k_max``
+    and, when present, the admissible modes ``m pi/Delta`` (``res``: the ``fegran dispersion`` JSON)."""
+    path = Path(path)
+    fig, ax = new_figure(figsize=(6.4, 4.4))
+    k, s, si = (np.asarray(res[x], dtype=float) for x in ("k", "sigma", "sigma_imag"))
+    ax.plot(k, s, "-", color="C0", lw=1.4, label=r"Re $\sigma(k)$ (leading)")
+    if np.any(np.abs(si) > 0):
+        ax.plot(k, si, "--", color="C0", lw=0.8, label=r"Im $\sigma(k)$")
+    ax.axhline(0.0, color="0.5", lw=0.7)
+    if res.get("k_c"):
+        ax.axvline(res["k_c"], color="C3", ls="--", lw=0.9, label=rf"$k_c$ = {res['k_c']:.6g}")
+        ax.plot([res["k_max"]], [res["sigma_max"]], "o", color="C1", ms=5,
+                label=rf"$k_{{max}}$ = {res['k_max']:.4g}, $\sigma_{{max}}$ = {res['sigma_max']:.4g}")
+    if res.get("modes"):
+        km = [m["k"] for m in res["modes"]]
+        sm = [m["sigma"] for m in res["modes"]]
+        ax.plot(km, sm, "s", mfc="none", color="k", ms=5, label=rf"modes $m\pi/\Delta$, $\Delta$ = {res['delta']:g}")
+        fm = res["fastest_mode"]
+        ax.plot([fm["k"]], [fm["sigma"]], "s", color="k", ms=5, label=f"fastest: m = {fm['m']}")
+    ax.set_xlabel(r"$k$ (lateral wavenumber, units $1/L_x$)")
+    ax.set_ylabel(r"$\sigma$ (units $1/t_0$)")
+    ax.legend(fontsize=7, loc="best")
+    _title(ax, f"dispersion relation of the strip, {crs_label(res['crs'])}, L = {res['L']:g}, f = {res['f']:g}, "
+               f"D = {res['D']:g} ({res['cells']} P1 cells)")
+    return Path(_savefig_atomic(fig, path, dpi))
+
+
+def slowing_down_png(eps_curve: Sequence[float], sigma_curve: Sequence[float], runs: Sequence[dict],
+                     c_lin: float, path: PathLike, title: str, dpi: int = 150) -> Path:
+    """Critical slowing down: ``sigma(eps)`` of mode m = 1 from the dispersion relation (line) and
+    from evolve runs (points), with the linear law ``c eps``; right panel the relaxation (or growth)
+    time ``1/|sigma|`` on log axes against ``|eps|``."""
+    path = Path(path)
+    fig, (a1, a2) = new_figure(1, 2, figsize=(10.0, 4.2))
+    e = np.asarray(eps_curve, dtype=float)
+    s = np.asarray(sigma_curve, dtype=float)
+    a1.plot(e, s, "-", color="C0", lw=1.3, label=r"dispersion relation $\sigma(\pi/\Delta)$")
+    a1.plot(e, c_lin * e, ":", color="C3", lw=1.0, label=rf"$c\,\epsilon$, $c$ = {c_lin:.4g}")
+    if runs:
+        a1.plot([r["eps"] for r in runs], [r["sigma_fit"] for r in runs], "o", mfc="none", color="k", ms=6,
+                label="evolve runs (fitted rate)")
+    a1.axhline(0.0, color="0.5", lw=0.6)
+    a1.axvline(0.0, color="0.5", lw=0.6)
+    a1.set_xlabel(r"$\epsilon = \Delta/\Delta_c - 1$")
+    a1.set_ylabel(r"$\sigma$ of the mode $m = 1$")
+    a1.legend(fontsize=7)
+    pos, neg = e > 0, e < 0
+    for sel, lab, col in ((pos, r"$\epsilon > 0$ (growth)", "C1"), (neg, r"$\epsilon < 0$ (relaxation)", "C2")):
+        if np.any(sel):
+            a2.loglog(np.abs(e[sel]), 1.0 / np.abs(s[sel]), "-", color=col, lw=1.2, label=lab)
+    if runs:
+        er = np.array([r["eps"] for r in runs])
+        sr = np.array([r["sigma_fit"] for r in runs])
+        a2.loglog(np.abs(er), 1.0 / np.abs(sr), "o", mfc="none", color="k", ms=6, label="evolve runs")
+    ee = np.abs(e[e != 0])
+    if ee.size:
+        a2.loglog(ee, 1.0 / (c_lin * ee), ":", color="C3", lw=1.0, label=r"$1/(c|\epsilon|)$")
+    a2.set_xlabel(r"$|\epsilon|$")
+    a2.set_ylabel(r"$1/|\sigma|$ (units $t_0$)")
+    a2.legend(fontsize=7)
+    _title(fig, title)
+    return Path(_savefig_atomic(fig, path, dpi))
+
+
+__all__ = ["dispersion_png", "slowing_down_png"]

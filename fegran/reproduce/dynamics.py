@@ -1,0 +1,190 @@
+"""Reproduction stage "dynamics": the dispersion relation of the strip and critical slowing down.
+
+Issue 11, sections 1 and 3, at the Grossman point ``L = 12500``, ``f = 0.030``
+(fegran's matched-unstable strip; at the paper's f = 0.0378 the strip is
+stable with these CRs, see the report's known gap):
+
+* ``sigma(k)`` of :class:`fegran.evolve.dispersion.Dispersion`; its zero ``k_c`` against the
+  shooting ``k_c`` of (F130)-(F150) on two meshes and after Richardson; ``k_c`` at
+  ``D = 1`` and ``D = 100``; the fastest admissible mode at Delta = 3, 5, 8;
+* ``sigma(D)`` at ``k = pi`` from 1e-3 to 1e8 and its ``D -> inf`` limit against the
+  quasi-static rate of :func:`fegran.steady.stability.spectrum` on the 2D strip;
+* fitted rates of evolve runs started on one mode (:func:`fegran.evolve.growth.mode_growth`)
+  against ``sigma(m pi/Delta)`` on the run's own x-mesh, an unstable and a stable mode at
+  ``f = 0.030`` and ``f = 0.020``;
+* critical slowing down: ``sigma`` of the mode ``m = 1`` against ``eps = Delta/Delta_c - 1``,
+  the slope ``c = d sigma/d eps`` at threshold, and fitted rates of evolve runs at a few eps.
+
+:func:`report_lines` is this stage's section of ``report.md``.
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import Dict, List
+
+import numpy as np
+
+L_DYN = 12500.0
+F_DYN = 0.030
+
+#: settings of this stage (merged into fegran.reproduce.stages.SETTINGS)
+DYNAMICS_SETTINGS: Dict[str, Dict[str, object]] = {
+    "quick": {"dyn_cells": (200, 400), "dyn_nx": 16, "dyn_eps": (-0.3, 0.3), "dyn_qs_n": (16, 32)},
+    "full": {"dyn_cells": (400, 800), "dyn_nx": 24, "dyn_eps": (-0.4, -0.2, -0.1, 0.1, 0.2, 0.4),
+             "dyn_qs_n": (24, 48)},
+}
+DYNAMICS_KEYS = ["dyn_cells", "dyn_nx", "dyn_eps", "dyn_qs_n"]
+
+#: the mode runs of section 1: (f, Delta, m, ny); y-cells chosen so that the 2D run's y-error
+#: stays below 1 % (it is measured in docs/dispersion.md)
+MODE_RUNS = [(0.030, 2.0, 1, 12), (0.030, 1.0, 2, 32), (0.020, 4.0, 1, 24), (0.020, 1.0, 1, 8)]
+
+
+def stage_dynamics(ctx) -> dict:
+    from fegran.evolve import EvolveConfig
+    from fegran.evolve.dispersion import Dispersion
+    from fegran.evolve.growth import mode_growth
+    from fegran.figures.dispersion import dispersion_png, slowing_down_png
+    from fegran.steady.problem import SteadyProblem
+    from fegran.steady.solver import SteadySolver
+    from fegran.steady.stability import spectrum
+    from fegran.strip.stability import sigma_min
+
+    s = ctx.settings
+    out: dict = {"L": L_DYN, "f": F_DYN, "crs": "grossman"}
+    # -- k_c: dispersion zero crossing vs shooting ---------------------------------------------
+    t0 = time.perf_counter()
+    k_shoot = math.sqrt(-sigma_min(L_DYN, F_DYN, method="shooting"))
+    kcs = []
+    for n in s["dyn_cells"]:
+        kcs.append(Dispersion(L_DYN, F_DYN, cells=int(n)).k_c())
+    rich = (4.0 * kcs[1] - kcs[0]) / 3.0
+    k_D100 = Dispersion(L_DYN, F_DYN, cells=int(s["dyn_cells"][0]), D=100.0).k_c()
+    out["k_c"] = {"shooting": k_shoot, "cells": list(s["dyn_cells"]), "dispersion": kcs, "richardson": rich,
+                  "rel_err": [k / k_shoot - 1.0 for k in kcs], "rel_err_richardson": rich / k_shoot - 1.0,
+                  "order": math.log2(abs(kcs[0] / k_shoot - 1.0) / abs(kcs[1] / k_shoot - 1.0)),
+                  "D100": k_D100, "D100_vs_D1": k_D100 / kcs[0] - 1.0, "seconds": time.perf_counter() - t0}
+    # -- the curve and the admissible modes --------------------------------------------------
+    d = Dispersion(L_DYN, F_DYN, cells=int(s["dyn_cells"][0]))
+    kc = kcs[0]
+    ks = np.linspace(0.0, 1.5 * kc, 46)
+    cv = d.curve(ks)
+    k_m, s_m = d.k_max()
+    res = {"L": L_DYN, "f": F_DYN, "crs": "grossman", "D": 1.0, "cells": int(s["dyn_cells"][0]),
+           "k": cv["k"].tolist(), "sigma": cv["sigma"].tolist(), "sigma_imag": cv["sigma_imag"].tolist(),
+           "k_c": kc, "k_max": k_m, "sigma_max": s_m}
+    md5 = d.modes(5.0)
+    res.update({"delta": 5.0, "modes": md5["modes"], "fastest_mode": md5["fastest_mode"]})
+    out["curve"] = {k: res[k] for k in ("k", "sigma", "sigma_imag", "k_c", "k_max", "sigma_max")}
+    out["curve"]["sigma_k0"] = cv["sigma"][0]
+    out["curve"]["max_imag"] = float(np.max(np.abs(cv["sigma_imag"])))
+    out["fastest"] = {}
+    for delta in (3.0, 5.0, 8.0):
+        fm = d.modes(delta)["fastest_mode"]
+        out["fastest"][f"{delta:g}"] = {"m": fm["m"], "k": fm["k"], "sigma": fm["sigma"],
+                                        "delta_over_delta_c": delta * kc / math.pi}
+    out["png_dispersion"] = str(dispersion_png(res, ctx.fig("dispersion_grossman_f0.030.png")))
+    # -- sigma(D) and the quasi-static limit -----------------------------------------------------
+    Ds = [1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0, 1e3, 1e4, 1e5, 1e6, 1e8]
+    cD = int(s["dyn_cells"][0])
+    sD = [Dispersion(L_DYN, F_DYN, cells=cD, D=D).sigma(math.pi).real for D in Ds]
+    qs = []
+    for n in s["dyn_qs_n"]:
+        t1 = time.perf_counter()
+        p = SteadyProblem(L_DYN, F_DYN, 1.0, nx=int(n), ny=int(n))
+        p.initial_guess()
+        SteadySolver(p).solve()
+        sp = spectrum(p)
+        qs.append({"n": int(n), "rate": -float(sp.sigma[0].real), "seconds": time.perf_counter() - t1})
+    qs_rich = (4.0 * qs[1]["rate"] - qs[0]["rate"]) / 3.0
+    out["sigma_D"] = {"k": math.pi, "delta": 1.0, "cells": cD, "D": Ds, "sigma": sD,
+                      "sigma_over_D_small": sD[0] / Ds[0], "sigma_inf": sD[-1], "quasistatic": qs,
+                      "quasistatic_richardson": qs_rich, "inf_vs_quasistatic": sD[-1] / qs_rich - 1.0,
+                      # sigma(D) ~ sigma_inf D/(D + D_half): D_half where sigma = sigma_inf/2
+                      "D_half": float(np.interp(0.5, np.array(sD) / sD[-1], Ds))}
+    # -- evolve runs started on one mode -----------------------------------------------------------
+    nx = int(s["dyn_nx"])
+    runs = []
+    for f, delta, m, ny in MODE_RUNS:
+        cfg = EvolveConfig(L=L_DYN, f=f, delta=delta, nx=nx, ny=ny, init_mode=m, init_amplitude=1e-3)
+        r = mode_growth(cfg, growth=1.0, dt_factor=0.01)
+        runs.append({k: r[k] for k in ("f", "delta", "m", "k", "sigma", "sigma_fit", "rel_diff", "nx", "ny", "dt",
+                                       "steps", "wall_time")})
+    out["mode_runs"] = runs
+    # -- critical slowing down ---------------------------------------------------------------------
+    delta_c = math.pi / kc
+    eps = np.linspace(-0.5, 1.0, 61)
+    sig = [d.sigma(kc / (1.0 + e)).real if abs(e) > 1e-12 else 0.0 for e in eps]
+    h = 1e-4
+    c_lin = (d.sigma(kc / (1.0 + h)).real - d.sigma(kc / (1.0 - h)).real) / (2 * h)
+    # the 1D rate on the run's x-mesh: the runs' own threshold is that of their mesh
+    d_run = Dispersion(L_DYN, F_DYN, cells=nx)
+    kc_run = d_run.k_c()
+    sd_runs = []
+    for e in s["dyn_eps"]:
+        delta = (1.0 + e) * delta_c
+        cfg = EvolveConfig(L=L_DYN, f=F_DYN, delta=delta, nx=nx, ny=24, init_mode=1, init_amplitude=1e-3)
+        r = mode_growth(cfg, growth=1.0, dt_factor=0.01)
+        sd_runs.append({"eps": e, "delta": delta, "sigma_fit": r["sigma_fit"], "sigma_run_mesh": r["sigma"],
+                        "sigma_converged": d.sigma(kc / (1.0 + e)).real, "rel_diff": r["rel_diff"],
+                        "eps_run_mesh": delta * kc_run / math.pi - 1.0, "nx": nx, "ny": 24,
+                        "wall_time": r["wall_time"]})
+    # the scaling law read off the curve: sigma = c eps + O(eps^2); tau = 1/|sigma| ~ 1/(c |eps|)
+    small = np.abs(eps) <= 0.1
+    quad = np.polyfit(eps[small], np.array(sig)[small], 2)
+    out["slowing_down"] = {"delta_c": delta_c, "eps": eps.tolist(), "sigma": sig, "c": c_lin,
+                           "quadratic_fit": quad.tolist(), "runs": sd_runs, "delta_c_run_mesh": math.pi / kc_run,
+                           "png": str(slowing_down_png(eps, sig, sd_runs, c_lin, ctx.fig("slowing_down_grossman_f0.030.png"),
+                                                       f"critical slowing down of the mode m = 1, Grossman, L = {L_DYN:g}, "
+                                                       f"f = {F_DYN}: Delta_c = {delta_c:.5g}, c = {c_lin:.4g}"))}
+    return out
+
+
+def _f(v, spec=".4g"):
+    return "–" if v is None else format(v, spec)
+
+
+def report_lines(r: dict) -> List[str]:
+    """The section of ``report.md`` for the dynamics stage (empty when the stage has not run)."""
+    dy = r.get("dynamics")
+    if not dy:
+        return []
+    kc, cv, sd, sdn = dy["k_c"], dy["curve"], dy["sigma_D"], dy["slowing_down"]
+    L = ["", f"## Linear dynamics of the strip (Grossman, L = {dy['L']:g}, f = {dy['f']})", "",
+         "| quantity | side A (method, resolution) | side B (method, resolution) | agreement |", "|---|---|---|---|"]
+    L.append(f"| k_c | dispersion zero, {kc['cells'][0]} / {kc['cells'][1]} P1 cells: {kc['dispersion'][0]:.10g} / "
+             f"{kc['dispersion'][1]:.10g} (order {kc['order']:.2f}); Richardson {kc['richardson']:.10g} | "
+             f"shooting (F130)-(F150): {kc['shooting']:.10g} | rel. {kc['rel_err'][1]:.2e}; Richardson "
+             f"{kc['rel_err_richardson']:.1e} |")
+    L.append(f"| k_c independent of D | D = 1, {kc['cells'][0]} cells | D = 100, same mesh: {kc['D100']:.12g} | "
+             f"rel. {kc['D100_vs_D1']:.1e} |")
+    L.append(f"| sigma at k = 0 (fixed mass) | {cv['sigma_k0']:.4g} (no unstable mode) | – | – |")
+    L.append(f"| sigma(D -> inf) at k = pi | dispersion, D = 1e8, {sd['cells']} cells: {sd['sigma_inf']:.6g} | "
+             f"quasi-static 2D strip (Delta = 1), {', '.join(str(q['n']) + '^2' for q in sd['quasistatic'])} P1: "
+             f"{', '.join(format(q['rate'], '.6g') for q in sd['quasistatic'])}; Richardson "
+             f"{sd['quasistatic_richardson']:.6g} | rel. {sd['inf_vs_quasistatic']:.1e} |")
+    L.append(f"| sigma(D) | sigma/D -> {sd['sigma_over_D_small']:.5g} as D -> 0; half the limit at D = "
+             f"{sd['D_half']:.3g} | – | not linear in D beyond D ~ 10 |")
+    for x in dy["mode_runs"]:
+        kind = "unstable" if x["sigma"] > 0 else "stable"
+        L.append(f"| rate of mode m = {x['m']}, f = {x['f']}, Delta = {x['delta']:g} ({kind}) | evolve 2D "
+                 f"{x['nx']}x{x['ny']}, fitted: {x['sigma_fit']:.5g} ({x['wall_time']:.1f} s) | dispersion on the "
+                 f"run's x-mesh ({x['nx']} cells): {x['sigma']:.5g} | rel. {x['rel_diff']:+.2%} |")
+    for key, v in dy["fastest"].items():
+        L.append(f"| fastest admissible mode, Delta = {key} | m = {v['m']} (k = {v['k']:.4g}) | Delta/Delta_c = "
+                 f"{v['delta_over_delta_c']:.3g} | k_max = {cv['k_max']:.4g} |")
+    L.append(f"| critical slowing down | sigma(eps) = c eps + O(eps^2), c = {sdn['c']:.4g} (relaxation time "
+             f"1/(c |eps|)) | quadratic fit on |eps| <= 0.1: slope {sdn['quadratic_fit'][1]:.4g} | – |")
+    for x in sdn["runs"]:
+        L.append(f"| rate at eps = {x['eps']:+g} (Delta = {x['delta']:.4g}) | evolve {x['nx']}x{x['ny']} fitted: "
+                 f"{x['sigma_fit']:.4g} | dispersion, run's x-mesh: {x['sigma_run_mesh']:.4g}; converged: "
+                 f"{x['sigma_converged']:.4g} | rel. {x['rel_diff']:+.2%} (run mesh) |")
+    L += ["", "Rates are in units of the heat-diffusion time t_0 (docs/evolve.md) with D = 1. The paper states that "
+          "relaxation slows down close to the bifurcation; fegran measures it: the rate of the critical mode "
+          "vanishes linearly in eps = Delta/Delta_c - 1 on both sides, so the relaxation (growth) time diverges "
+          "as 1/(c |eps|).", ""]
+    return L
+
+
+__all__ = ["DYNAMICS_SETTINGS", "DYNAMICS_KEYS", "stage_dynamics", "report_lines"]

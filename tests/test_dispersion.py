@@ -1,0 +1,135 @@
+"""The dispersion relation sigma(k) of the strip (fegran.evolve.dispersion) against independent methods.
+
+* SLEPc's leading eigenvalues against a dense QZ (scipy) of the same pencil;
+* the zero crossing k_c against the shooting k_c of (F130)-(F150) (fegran.strip.stability,
+  a different equation, a different solver): second order in h, 1e-6 after Richardson;
+  and independent of D (the sigma = 0 problem has no D in it);
+* k = 0: no unstable mode once the mass mode is set aside;
+* the fitted rate of a time-dependent run started on one mode (fegran.evolve on the 2D
+  mesh, Newton in time) against sigma(m pi/Delta): an unstable and a stable mode at two (L, f).
+"""
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+from fegran.evolve.dispersion import Dispersion
+
+L = 12500.0
+
+
+@pytest.fixture(scope="module")
+def d030():
+    return Dispersion(L, 0.030, cells=48)
+
+
+def _dense(d, k):
+    A, B = d.matrices(k)
+    ev = sla.eigvals(A.copy().convert("dense").getDenseArray(), B.copy().convert("dense").getDenseArray())
+    ev = ev[np.isfinite(ev)]
+    return ev[np.argsort(-ev.real)]
+
+
+@pytest.mark.parametrize("k", [0.0, 1.0, 3.0, 6.0])
+def test_slepc_leading_rates_match_dense_qz(d030, k):
+    """Shift-invert Krylov-Schur (retargeted) finds the rates of largest real part of the QZ spectrum."""
+    s = np.array(d030.sigma(k, nev=3))
+    ev = _dense(d030, k)
+    if k == 0.0:                 # QZ also has the mass mode sigma = 0 (d strip/df), set aside by Dispersion
+        assert abs(ev[0]) < 1e-10 * abs(ev[1])
+        ev = ev[1:]
+    assert np.allclose(s, ev[:3], rtol=1e-8, atol=1e-13)
+
+
+def test_strip_k0_has_no_unstable_mode(d030):
+    """At k = 0 (fixed mass) every rate is negative: the strip is stable against y-independent changes."""
+    s = d030.sigma(0.0, nev=4)
+    assert all(x.real < 0 for x in s)
+    assert d030.q_active is False           # z_min > 1/nt_jam on this strip: q = 0 and dq = 0
+
+
+def test_k_c_equals_marginal_stability_k_c():
+    """The zero crossing converges at h^2 to the shooting k_c of (F130)-(F150); Richardson: 1e-6 relative."""
+    from fegran.strip.stability import sigma_min
+
+    kref = math.sqrt(-sigma_min(L, 0.030, method="shooting"))
+    kc = [Dispersion(L, 0.030, cells=n).k_c() for n in (100, 200, 400)]
+    err = [abs(k / kref - 1.0) for k in kc]
+    assert 3.6 < err[0] / err[1] < 4.4 and 3.6 < err[1] / err[2] < 4.4      # second order (measured 4.00)
+    rich = (4.0 * kc[2] - kc[1]) / 3.0
+    assert abs(rich / kref - 1.0) < 1e-6
+
+
+def test_k_c_independent_of_D():
+    """sigma = 0 forces d(p + q) = 0: the crossing is the steady linearised problem, for every D."""
+    k1 = Dispersion(L, 0.030, cells=60, D=1.0).k_c()
+    k2 = Dispersion(L, 0.030, cells=60, D=300.0).k_c()
+    assert abs(k1 / k2 - 1.0) < 1e-9
+
+
+def test_sigma_linear_in_D_only_for_small_D():
+    """sigma/D tends to a constant as D -> 0 and sigma to a finite limit as D -> inf (not linear)."""
+    s = {D: Dispersion(L, 0.030, cells=40, D=D).sigma(math.pi).real for D in (1e-2, 1e-1, 1e4, 1e5, 1e6)}
+    assert abs((s[1e-1] / 1e-1) / (s[1e-2] / 1e-2) - 1.0) < 0.01
+    assert s[1e5] / 1e5 < 0.5 * s[1e-2] / 1e-2                       # far from linear there
+    assert abs(s[1e6] / s[1e5] - 1.0) < 0.02                          # saturating
+
+
+def test_modes_and_fastest(d030):
+    """modes(): the admissible k = m pi/Delta, their rates as sigma(k), the fastest the largest."""
+    md = d030.modes(5.0, m_max=8)
+    assert [r["m"] for r in md["modes"]] == list(range(1, 9))
+    for r in md["modes"]:
+        assert r["k"] == pytest.approx(r["m"] * math.pi / 5.0)
+    best = max(md["modes"], key=lambda r: r["sigma"])
+    assert md["fastest_mode"]["m"] == best["m"]
+    k_max, s_max = d030.k_max()
+    assert s_max >= best["sigma"] - 1e-15                     # the maximum over all k bounds the discrete ones
+    assert abs(best["k"] - k_max) < math.pi / 5.0            # and the fastest admissible mode is next to k_max
+
+
+@pytest.mark.parametrize("f, delta, m, ny, unstable", [(0.030, 2.0, 1, 12, True), (0.030, 1.0, 2, 32, False),
+                                                       (0.020, 4.0, 1, 24, True), (0.020, 1.0, 1, 8, False)])
+def test_evolve_mode_rate_matches_dispersion(f, delta, m, ny, unstable):
+    """A 2D run from the strip plus one eigenmode grows/decays at sigma(m pi/Delta) of its x-mesh, to 2 %.
+
+    Measured (nx = 16): -1.09 %, -0.90 %, +0.25 %, -0.53 %; the difference is the 2D run's
+    y-discretisation (6.1 %, 2.6 %, 1.25 % at ny = 18, 36, 72 for m = 3, Delta = 2), see docs/dispersion.md.
+    """
+    from fegran.evolve import EvolveConfig
+    from fegran.evolve.growth import mode_growth
+
+    cfg = EvolveConfig(L=L, f=f, delta=delta, nx=16, ny=ny, init_mode=m, init_amplitude=1e-3)
+    r = mode_growth(cfg, growth=1.0, dt_factor=0.01)
+    assert (r["sigma"] > 0) == unstable
+    assert abs(r["rel_diff"]) < 0.02
+    assert r["fit"]["sign_changes"] == 0
+
+
+def test_cli_dispersion(tmp_path):
+    """``fegran dispersion --json``: the issue's keys, a PNG, and input errors exit 2 writing nothing."""
+    from pngcheck import assert_png
+
+    out = tmp_path / "d"
+    cmd = [sys.executable, "-m", "fegran", "dispersion", "--L", "12500", "--f", "0.03", "--cells", "40",
+           "--nk", "12", "--delta", "3", "--out", str(out), "--json"]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    d = json.loads(p.stdout)
+    for key in ("k", "sigma", "sigma_imag", "k_c", "k_max", "sigma_max", "modes", "fastest_mode"):
+        assert key in d
+    assert len(d["k"]) == len(d["sigma"]) == 12
+    assert d["sigma"][0] < 0 < d["sigma_max"]
+    assert (out / "dispersion.json").exists()
+    assert_png(out / "dispersion.png", colours=[(0.122, 0.467, 0.706)])
+    bad = tmp_path / "bad"
+    p = subprocess.run(cmd[:-3] + ["--D", "-1", "--out", str(bad), "--json"], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 2 and "D must be in" in p.stderr
+    assert not bad.exists()
