@@ -133,3 +133,76 @@ def test_cli_dispersion(tmp_path):
                        timeout=120)
     assert p.returncode == 2 and "D must be in" in p.stderr
     assert not bad.exists()
+
+
+def _evolve_mode_argv(out):
+    return ["evolve", "--L", "12500", "--f", "0.03", "--delta", "2", "--nx", "16", "--ny", "12", "--init-mode", "1",
+            "--init-amplitude", "1e-3", "--t-end", "4000", "--fixed-dt", "--dt0", "40", "--no-png", "--no-progress",
+            "--json", "--out", str(out)]
+
+
+def test_cli_evolve_init_mode(tmp_path, fegran_cmd):
+    """``fegran evolve --init-mode``: the series carries the mode's amplitude, the JSON its fitted rate,
+    which matches the dispersion relation on the run's x-mesh (constant dt: sigma dt = 0.01)."""
+    p = subprocess.run(fegran_cmd + _evolve_mode_argv(tmp_path / "r"), capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-2000:]
+    d = json.loads(p.stdout)["mode"]
+    assert d["m"] == 1 and d["sigma"] > 0
+    assert abs(d["rel_diff"]) < 0.02
+    assert "mode_amplitude" in (tmp_path / "r" / "series.csv").read_text().splitlines()[0]
+    bad = subprocess.run(fegran_cmd + _evolve_mode_argv(tmp_path / "bad")[:-2] + ["--init-mode", "7", "--out",
+                         str(tmp_path / "bad")], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "init_mode" in bad.stderr and not (tmp_path / "bad").exists()
+
+
+@pytest.mark.mpi
+def test_mode_run_two_ranks_match_serial(tmp_path, fegran_cmd):
+    """The --init-mode start (a 1D eigenproblem on every rank, interpolated onto the owned dofs) and its
+    fitted rate do not depend on the number of ranks."""
+    import os
+    import shutil
+
+    if shutil.which("mpirun") is None:
+        pytest.skip("no mpirun")
+    keep = ("OMPI_ALLOW_RUN_AS_ROOT", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "OMPI_MCA_rmaps_base_oversubscribe",
+            "OMPI_MCA_btl_tcp_if_include")
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMIX_")) or k in keep}
+    env["OMP_NUM_THREADS"] = "1"
+    out = {}
+    for n in (1, 2):
+        pre = ["mpirun", "-n", "2"] if n == 2 else []
+        p = subprocess.run(pre + fegran_cmd + _evolve_mode_argv(tmp_path / f"r{n}"), capture_output=True, text=True,
+                           timeout=600, env=env)
+        assert p.returncode == 0, p.stderr[-2000:]
+        out[n] = json.loads(p.stdout)["mode"]
+    assert out[2]["sigma"] == pytest.approx(out[1]["sigma"], rel=1e-10)
+    assert out[2]["sigma_fit"] == pytest.approx(out[1]["sigma_fit"], rel=1e-8)
+
+
+@pytest.mark.slow
+def test_sigma_max_and_k_max_converge():
+    """sigma_max and k_max converge at h^2 (ratios of successive differences ~4 per halving)."""
+    r = [Dispersion(L, 0.030, cells=n).k_max() for n in (100, 200, 400, 800)]
+    ds = [abs(r[j + 1][1] - r[j][1]) for j in range(3)]
+    assert 3.3 < ds[0] / ds[1] < 4.7 and 3.3 < ds[1] / ds[2] < 4.7
+    # k_max sits on a flat maximum (its error is the root of sigma's): monotone and small
+    dk = [abs(r[j + 1][0] - r[j][0]) for j in range(3)]
+    assert dk[2] < dk[1] < dk[0] and dk[2] < 1e-4 * r[-1][0]
+
+
+def test_large_D_limit_is_the_quasistatic_rate():
+    """sigma(D -> inf) is the quasi-static rate of fegran.steady.stability on the 2D strip (another pencil,
+    another mesh): Richardson of 24^2 and 48^2 P1 against the 1D rate at D = 1e8, to 1e-3."""
+    from fegran.steady.problem import SteadyProblem
+    from fegran.steady.solver import SteadySolver
+    from fegran.steady.stability import spectrum
+
+    rates = []
+    for n in (24, 48):
+        p = SteadyProblem(L, 0.030, 1.0, nx=n, ny=n)
+        p.initial_guess()
+        SteadySolver(p).solve()
+        rates.append(-spectrum(p).sigma[0].real)
+    qs = (4.0 * rates[1] - rates[0]) / 3.0
+    s_inf = Dispersion(L, 0.030, cells=200, D=1e8).sigma(math.pi).real
+    assert abs(s_inf / qs - 1.0) < 1e-3

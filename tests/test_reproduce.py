@@ -8,9 +8,10 @@ import fegran.reproduce as rp
 
 @pytest.fixture
 def tiny(monkeypatch):
-    monkeypatch.setitem(rp.SETTINGS, "tiny", {"curve_n": 8, "cells": 80, "nx": 16, "ny": 8, "evolve_nx": 8,
-                                              "evolve_t_end": 10.0, "coarsen_nx": 6, "coarsen_t_end": 10.0,
-                                              "coarsen_snap": 0})
+    # the quick settings of every stage (so that each stage's cache digest is defined), made tiny
+    monkeypatch.setitem(rp.SETTINGS, "tiny", dict(rp.SETTINGS["quick"], **{
+        "curve_n": 8, "cells": 80, "nx": 16, "ny": 8, "evolve_nx": 8, "evolve_t_end": 10.0, "coarsen_nx": 6,
+        "coarsen_t_end": 10.0, "coarsen_snap": 0}))
     return "tiny"
 
 

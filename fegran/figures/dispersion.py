@@ -15,11 +15,22 @@ def dispersion_png(res: dict, path: PathLike, dpi: int = 150) -> Path:
     """``sigma(k)`` (leading real rate; its imaginary part dashed where nonzero), ``k_c``, ``k_max``
     and, when present, the admissible modes ``m pi/Delta`` (``res``: the ``fegran dispersion`` JSON)."""
     path = Path(path)
-    fig, ax = new_figure(figsize=(6.4, 4.4))
+    fig, ax = new_figure(figsize=(6.8, 4.6))
+    fig.subplots_adjust(left=0.16)
     k, s, si = (np.asarray(res[x], dtype=float) for x in ("k", "sigma", "sigma_imag"))
-    ax.plot(k, s, "-", color="C0", lw=1.4, label=r"Re $\sigma(k)$ (leading)")
-    if np.any(np.abs(si) > 0):
-        ax.plot(k, si, "--", color="C0", lw=0.8, label=r"Im $\sigma(k)$")
+    # k = 0 is its own sector (fixed mass: the branch that tends to 0 as k -> 0 is the mass mode
+    # there, left out), so it is a point, not the end of the curve
+    pos = k > 0
+    ax.plot(k[pos], s[pos], "-", color="C0", lw=1.4, label=r"Re $\sigma(k)$ (leading), $k > 0$")
+    if np.any(np.abs(si[pos]) > 0):
+        ax.plot(k[pos], si[pos], "--", color="C0", lw=0.8, label=r"Im $\sigma(k)$")
+    if np.any(~pos):
+        ax.annotate(rf"$k = 0$ (fixed mass): $\sigma$ = {s[~pos][0]:.3g}", (0.60, 0.72), xycoords="axes fraction",
+                    fontsize=7, color="C0")
+    if np.any(pos):
+        lo, hi = float(np.min(s[pos])), float(np.max(s[pos]))
+        pad = 0.08 * (hi - lo if hi > lo else abs(hi) + 1e-30)
+        ax.set_ylim(lo - pad, hi + pad)
     ax.axhline(0.0, color="0.5", lw=0.7)
     if res.get("k_c"):
         ax.axvline(res["k_c"], color="C3", ls="--", lw=0.9, label=rf"$k_c$ = {res['k_c']:.6g}")
