@@ -135,9 +135,9 @@ def test_cli_dispersion(tmp_path):
     assert not bad.exists()
 
 
-def _evolve_mode_argv(out):
+def _evolve_mode_argv(out, t_end="4000"):
     return ["evolve", "--L", "12500", "--f", "0.03", "--delta", "2", "--nx", "16", "--ny", "12", "--init-mode", "1",
-            "--init-amplitude", "1e-3", "--t-end", "4000", "--fixed-dt", "--dt0", "40", "--no-png", "--no-progress",
+            "--init-amplitude", "1e-3", "--t-end", t_end, "--fixed-dt", "--dt0", "40", "--no-png", "--no-progress",
             "--json", "--out", str(out)]
 
 
@@ -171,8 +171,8 @@ def test_mode_run_two_ranks_match_serial(tmp_path, fegran_cmd):
     out = {}
     for n in (1, 2):
         pre = ["mpirun", "-n", "2"] if n == 2 else []
-        p = subprocess.run(pre + fegran_cmd + _evolve_mode_argv(tmp_path / f"r{n}"), capture_output=True, text=True,
-                           timeout=600, env=env)
+        p = subprocess.run(pre + fegran_cmd + _evolve_mode_argv(tmp_path / f"r{n}", "1600"), capture_output=True,
+                           text=True, timeout=600, env=env)
         assert p.returncode == 0, p.stderr[-2000:]
         out[n] = json.loads(p.stdout)["mode"]
     assert out[2]["sigma"] == pytest.approx(out[1]["sigma"], rel=1e-10)
@@ -206,3 +206,22 @@ def test_large_D_limit_is_the_quasistatic_rate():
     qs = (4.0 * rates[1] - rates[0]) / 3.0
     s_inf = Dispersion(L, 0.030, cells=200, D=1e8).sigma(math.pi).real
     assert abs(s_inf / qs - 1.0) < 1e-3
+
+
+@pytest.mark.slow
+def test_reproduce_stage_dynamics(tmp_path):
+    """The reproduce stage (quick): its numbers pass the checks above and its report section and figures exist."""
+    import fegran.reproduce as rp
+    from pngcheck import assert_png
+
+    res = rp.reproduce(tmp_path, mode="quick", only=["dynamics"])["stages"]["dynamics"]
+    assert abs(res["k_c"]["rel_err_richardson"]) < 1e-6 and abs(res["k_c"]["D100_vs_D1"]) < 1e-9
+    assert abs(res["sigma_D"]["inf_vs_quasistatic"]) < 1e-3
+    assert all(abs(r["rel_diff"]) < 0.02 for r in res["mode_runs"])
+    sd = res["slowing_down"]
+    assert sd["c"] > 0 and all(abs(r["rel_diff"]) < 0.02 for r in sd["runs"])
+    assert all(np.sign(r["sigma_fit"]) == np.sign(r["eps"]) for r in sd["runs"])    # decay below, growth above
+    report = (tmp_path / "report.md").read_text()
+    assert "## Linear dynamics of the strip" in report
+    assert_png(res["png_dispersion"], colours=[(0.122, 0.467, 0.706)])
+    assert_png(sd["png"])

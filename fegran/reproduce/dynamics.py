@@ -130,19 +130,21 @@ def stage_dynamics(ctx) -> dict:
                         "sigma_converged": d.sigma(kc / (1.0 + e)).real, "rel_diff": r["rel_diff"],
                         "eps_run_mesh": delta * kc_run / math.pi - 1.0, "nx": nx, "ny": 24,
                         "wall_time": r["wall_time"]})
-    # the scaling law read off the curve: sigma = c eps + O(eps^2); tau = 1/|sigma| ~ 1/(c |eps|)
-    small = np.abs(eps) <= 0.1
-    quad = np.polyfit(eps[small], np.array(sig)[small], 2)
-    out["slowing_down"] = {"delta_c": delta_c, "eps": eps.tolist(), "sigma": sig, "c": c_lin,
-                           "quadratic_fit": quad.tolist(), "runs": sd_runs, "delta_c_run_mesh": math.pi / kc_run,
+    # the scaling law read off the curve: sigma = c eps (1 + b eps + ...); tau = 1/|sigma| ~ 1/(c |eps|)
+    e1 = 0.025
+    s_p, s_m = d.sigma(kc / (1.0 + e1)).real, d.sigma(kc / (1.0 - e1)).real
+    b = (s_p + s_m) / (2.0 * e1 ** 2) / c_lin
+    out["slowing_down"] = {"delta_c": delta_c, "eps": eps.tolist(), "sigma": sig, "c": c_lin, "b": b,
+                           "ratio_at_pm_0.025": [s_m / (-c_lin * e1), s_p / (c_lin * e1)],
+                           "runs": sd_runs, "delta_c_run_mesh": math.pi / kc_run,
                            "png": str(slowing_down_png(eps, sig, sd_runs, c_lin, ctx.fig("slowing_down_grossman_f0.030.png"),
                                                        f"critical slowing down of the mode m = 1, Grossman, L = {L_DYN:g}, "
                                                        f"f = {F_DYN}: Delta_c = {delta_c:.5g}, c = {c_lin:.4g}"))}
     return out
 
 
-def _f(v, spec=".4g"):
-    return "–" if v is None else format(v, spec)
+def res_cells(dy: dict) -> int:
+    return int(dy["k_c"]["cells"][0])
 
 
 def report_lines(r: dict) -> List[str]:
@@ -174,8 +176,10 @@ def report_lines(r: dict) -> List[str]:
     for key, v in dy["fastest"].items():
         L.append(f"| fastest admissible mode, Delta = {key} | m = {v['m']} (k = {v['k']:.4g}) | Delta/Delta_c = "
                  f"{v['delta_over_delta_c']:.3g} | k_max = {cv['k_max']:.4g} |")
-    L.append(f"| critical slowing down | sigma(eps) = c eps + O(eps^2), c = {sdn['c']:.4g} (relaxation time "
-             f"1/(c |eps|)) | quadratic fit on |eps| <= 0.1: slope {sdn['quadratic_fit'][1]:.4g} | – |")
+    L.append(f"| critical slowing down | sigma(eps) = c eps (1 + b eps), c = d sigma/d eps = {sdn['c']:.4g}, "
+             f"b = {sdn['b']:.3g} (relaxation time 1/(c |eps|)); dispersion, {res_cells(dy)} cells | "
+             f"sigma/(c eps) at eps = -0.025, +0.025: {sdn['ratio_at_pm_0.025'][0]:.4f}, "
+             f"{sdn['ratio_at_pm_0.025'][1]:.4f} | – |")
     for x in sdn["runs"]:
         L.append(f"| rate at eps = {x['eps']:+g} (Delta = {x['delta']:.4g}) | evolve {x['nx']}x{x['ny']} fitted: "
                  f"{x['sigma_fit']:.4g} | dispersion, run's x-mesh: {x['sigma_run_mesh']:.4g}; converged: "
