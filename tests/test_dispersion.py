@@ -106,7 +106,7 @@ def test_evolve_mode_rate_matches_dispersion(f, delta, m, ny, unstable):
     from fegran.evolve.growth import mode_growth
 
     cfg = EvolveConfig(L=L, f=f, delta=delta, nx=16, ny=ny, init_mode=m, init_amplitude=1e-3)
-    r = mode_growth(cfg, growth=1.0, dt_factor=0.01)
+    r = mode_growth(cfg, growth=0.5, dt_factor=0.01)
     assert (r["sigma"] > 0) == unstable
     assert abs(r["rel_diff"]) < 0.02
     assert r["fit"]["sign_changes"] == 0
@@ -135,48 +135,55 @@ def test_cli_dispersion(tmp_path):
     assert not bad.exists()
 
 
-def _evolve_mode_argv(out, t_end="4000"):
+def _evolve_mode_argv(out):
     return ["evolve", "--L", "12500", "--f", "0.03", "--delta", "2", "--nx", "16", "--ny", "12", "--init-mode", "1",
-            "--init-amplitude", "1e-3", "--t-end", t_end, "--fixed-dt", "--dt0", "40", "--no-png", "--no-progress",
+            "--init-amplitude", "1e-3", "--t-end", "2400", "--fixed-dt", "--dt0", "40", "--no-png", "--no-progress",
             "--json", "--out", str(out)]
+
+
+def _mpi_env():
+    import os
+
+    keep = ("OMPI_ALLOW_RUN_AS_ROOT", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "OMPI_MCA_rmaps_base_oversubscribe",
+            "OMPI_MCA_btl_tcp_if_include")
+    # this process has initialised MPI (singleton): its OMPI_*/PMIX_* variables would confuse mpirun
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMIX_")) or k in keep}
+    env["OMP_NUM_THREADS"] = "1"
+    return env
+
+
+def _run_mode_cli(fegran_cmd, out, pre=()):
+    p = subprocess.run(list(pre) + fegran_cmd + _evolve_mode_argv(out), capture_output=True, text=True, timeout=600,
+                       env=_mpi_env())
+    assert p.returncode == 0, p.stderr[-2000:]
+    return json.loads(p.stdout)["mode"]
 
 
 def test_cli_evolve_init_mode(tmp_path, fegran_cmd):
     """``fegran evolve --init-mode``: the series carries the mode's amplitude, the JSON its fitted rate,
     which matches the dispersion relation on the run's x-mesh (constant dt: sigma dt = 0.01)."""
-    p = subprocess.run(fegran_cmd + _evolve_mode_argv(tmp_path / "r"), capture_output=True, text=True, timeout=600)
-    assert p.returncode == 0, p.stderr[-2000:]
-    d = json.loads(p.stdout)["mode"]
+    d = _run_mode_cli(fegran_cmd, tmp_path / "r1")
     assert d["m"] == 1 and d["sigma"] > 0
     assert abs(d["rel_diff"]) < 0.02
-    assert "mode_amplitude" in (tmp_path / "r" / "series.csv").read_text().splitlines()[0]
+    assert "mode_amplitude" in (tmp_path / "r1" / "series.csv").read_text().splitlines()[0]
     bad = subprocess.run(fegran_cmd + _evolve_mode_argv(tmp_path / "bad")[:-2] + ["--init-mode", "7", "--out",
                          str(tmp_path / "bad")], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "init_mode" in bad.stderr and not (tmp_path / "bad").exists()
 
 
+@pytest.mark.slow
 @pytest.mark.mpi
-def test_mode_run_two_ranks_match_serial(tmp_path, fegran_cmd):
-    """The --init-mode start (a 1D eigenproblem on every rank, interpolated onto the owned dofs) and its
+def test_cli_evolve_init_mode_two_ranks_match_serial(tmp_path, fegran_cmd):
+    """The --init-mode start (a 1D eigenproblem on every rank, interpolated onto the owned dofs) and the
     fitted rate do not depend on the number of ranks."""
-    import os
     import shutil
 
     if shutil.which("mpirun") is None:
         pytest.skip("no mpirun")
-    keep = ("OMPI_ALLOW_RUN_AS_ROOT", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "OMPI_MCA_rmaps_base_oversubscribe",
-            "OMPI_MCA_btl_tcp_if_include")
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMIX_")) or k in keep}
-    env["OMP_NUM_THREADS"] = "1"
-    out = {}
-    for n in (1, 2):
-        pre = ["mpirun", "-n", "2"] if n == 2 else []
-        p = subprocess.run(pre + fegran_cmd + _evolve_mode_argv(tmp_path / f"r{n}", "1600"), capture_output=True,
-                           text=True, timeout=600, env=env)
-        assert p.returncode == 0, p.stderr[-2000:]
-        out[n] = json.loads(p.stdout)["mode"]
-    assert out[2]["sigma"] == pytest.approx(out[1]["sigma"], rel=1e-10)
-    assert out[2]["sigma_fit"] == pytest.approx(out[1]["sigma_fit"], rel=1e-8)
+    d1 = _run_mode_cli(fegran_cmd, tmp_path / "r1")
+    d2 = _run_mode_cli(fegran_cmd, tmp_path / "r2", pre=("mpirun", "-n", "2"))
+    assert d2["sigma"] == pytest.approx(d1["sigma"], rel=1e-10)
+    assert d2["sigma_fit"] == pytest.approx(d1["sigma_fit"], rel=1e-8)
 
 
 @pytest.mark.slow

@@ -107,6 +107,8 @@ class Dispersion:
         require_positive("L", L)
         check_f(L, f, crs)
         require_positive("D", D)
+        if not (0.0 <= beta <= 10.0):
+            raise ParameterError("beta", beta, "in [0, 10] (x-grading)")
         if not (isinstance(cells, (int, np.integer)) and cells >= 2):
             raise ParameterError("cells", cells, "an integer >= 2")
         if degree != 1:
@@ -187,9 +189,10 @@ class Dispersion:
         self.steady_residual = float(g.norm())
         ksp.destroy()
         nt = self.u0.x.array[self.map_n]
-        #: the jamming field is zero on the strip unless its densest node passes nt_jam
-        self.q_active = bool(np.max(nt) > float(getattr(self.model, "nt_jam").value)) \
-            if hasattr(self.model, "nt_jam") else False
+        #: the close-packing safeguard enters the linearisation only where the strip's densest
+        #: node passes nt_jam (then q != 0 and dq = p_j'(nt) dnt); a model without one: False
+        jam = getattr(self.model, "nt_jam", None)
+        self.q_active = bool(jam is not None and np.max(nt) > float(jam.value))
         if self.q_active:
             log.warning("the strip's densest node nt = %.6f is above nt_jam: the jamming field enters "
                         "the linearisation", float(np.max(nt)))
@@ -303,7 +306,7 @@ class Dispersion:
             # scale of k_c: the steady operator's (any method; only to place the scan)
             try:
                 s1 = sigma_min(self.L, self.f, self.crs, method="chebyshev")
-            except Exception:
+            except ConvergenceError:          # only the scan's placement depends on it
                 s1 = -1.0
             k_ref = math.sqrt(-s1) if s1 < 0 else 1.0
             ks = k_ref * np.array([0.05, 0.2, 0.5, 0.8, 0.95, 1.05, 1.2, 1.6, 2.5, 4.0])

@@ -29,13 +29,15 @@ def fit_growth_rate(t, a, t_min: Optional[float] = None, t_max: Optional[float] 
                     a_max_ratio: float = 20.0) -> dict:
     """Exponential rate of ``a(t)`` in its linear stage: least squares of ``log|a|`` on ``t``.
 
-    The window is ``[t_min, t_max]`` (default: the whole series) and, for a growing
-    mode, stops where ``|a|`` first exceeds ``a_max_ratio |a(t_min)|`` (beyond it the
-    nonlinear terms are no longer ~1/a_max_ratio of the linear ones... a choice;
-    the fit reports its window).  Returns ``rate``, its standard error, the window,
-    the number of points and ``spread``: the max relative deviation of the local
-    rates (successive differences of ``log|a|``) from ``rate`` -- small when the
-    series is one exponential.
+    The window is ``[t_min, t_max]`` (default: the whole series), cut where ``|a|``
+    first exceeds ``a_max_ratio |a(t_min)|``: the linear stage ends when the mode has
+    grown enough for its quadratic terms to matter (with a start of 1e-3, a factor 20
+    keeps them below ~2 % of the linear ones; the fit reports the window it used).
+    Returns ``rate``, its standard error, the window, the number of points,
+    ``spread`` (the largest relative deviation of the local rates, successive
+    differences of ``log|a|``, from ``rate``: small when the series is one
+    exponential) and ``sign_changes`` of ``a`` in the window (an oscillating mode
+    is not one exponential).
     """
     t = np.asarray(t, dtype=float)
     a = np.asarray(a, dtype=float)

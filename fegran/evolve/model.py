@@ -279,7 +279,7 @@ class Evolution:
         md = {"quadrature_degree": cfg.quad_degree}
         self.dx = ufl.Measure("dx", domain=msh, metadata=md)
         # vertex rule: mass lumping of the time derivatives (exact for the P1 mass)
-        self.dxL = ufl.Measure("dx", domain=msh, metadata={"quadrature_rule": "vertex", "quadrature_degree": 1})
+        self.dxL = compat.vertex_measure(msh)
         self.ds = ufl.Measure("ds", domain=msh, subdomain_data=driving_wall_tags(msh), metadata=md)
 
         sc = PETSc.ScalarType

@@ -50,6 +50,28 @@ def dispersion_png(res: dict, path: PathLike, dpi: int = 150) -> Path:
     return Path(_savefig_atomic(fig, path, dpi))
 
 
+def sigma_D_png(D: Sequence[float], sigma: Sequence[float], slope: float, quasistatic: Sequence[dict],
+                quasistatic_limit: float, path: PathLike, title: str, dpi: int = 150) -> Path:
+    """``sigma(D)`` at one k on log axes, with its two limits: ``slope D`` (small D: the pressure
+    follows the density) and the quasi-static rate (D -> inf) of the 2D strip's pencil."""
+    path = Path(path)
+    fig, ax = new_figure(figsize=(6.4, 4.4))
+    D = np.asarray(D, dtype=float)
+    s = np.asarray(sigma, dtype=float)
+    ax.loglog(D, s, "o-", color="C0", ms=4, lw=1.3, label=r"dispersion relation $\sigma(D)$")
+    ax.loglog(D, slope * D, ":", color="C3", lw=1.0, label=rf"$\sigma/D \to$ {slope:.4g} ($D \to 0$)")
+    ax.axhline(quasistatic_limit, color="C2", ls="--", lw=1.0,
+               label=rf"quasi-static rate (2D strip, Richardson) = {quasistatic_limit:.5g}")
+    for q in quasistatic:
+        ax.plot([D[-1]], [q["rate"]], "s", mfc="none", color="C2", ms=5)
+    ax.set_ylim(0.3 * float(np.min(s)), 3.0 * max(float(np.max(s)), quasistatic_limit))
+    ax.set_xlabel(r"mobility $D$")
+    ax.set_ylabel(r"$\sigma$ (units $1/t_0$)")
+    ax.legend(fontsize=7, loc="lower right")
+    _title(ax, title)
+    return Path(_savefig_atomic(fig, path, dpi))
+
+
 def slowing_down_png(eps_curve: Sequence[float], sigma_curve: Sequence[float], runs: Sequence[dict],
                      c_lin: float, path: PathLike, title: str, dpi: int = 150) -> Path:
     """Critical slowing down: ``sigma(eps)`` of mode m = 1 from the dispersion relation (line) and
@@ -87,4 +109,4 @@ def slowing_down_png(eps_curve: Sequence[float], sigma_curve: Sequence[float], r
     return Path(_savefig_atomic(fig, path, dpi))
 
 
-__all__ = ["dispersion_png", "slowing_down_png"]
+__all__ = ["dispersion_png", "sigma_D_png", "slowing_down_png"]

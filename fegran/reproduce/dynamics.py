@@ -30,7 +30,7 @@ F_DYN = 0.030
 
 #: settings of this stage (merged into fegran.reproduce.stages.SETTINGS)
 DYNAMICS_SETTINGS: Dict[str, Dict[str, object]] = {
-    "quick": {"dyn_cells": (200, 400), "dyn_nx": 16, "dyn_eps": (-0.3, 0.3), "dyn_qs_n": (16, 32)},
+    "quick": {"dyn_cells": (200, 400), "dyn_nx": 16, "dyn_eps": (-0.3, -0.15, 0.15, 0.3), "dyn_qs_n": (16, 32)},
     "full": {"dyn_cells": (400, 800), "dyn_nx": 24, "dyn_eps": (-0.4, -0.2, -0.1, 0.1, 0.2, 0.4),
              "dyn_qs_n": (24, 48)},
 }
@@ -45,7 +45,7 @@ def stage_dynamics(ctx) -> dict:
     from fegran.evolve import EvolveConfig
     from fegran.evolve.dispersion import Dispersion
     from fegran.evolve.growth import mode_growth
-    from fegran.figures.dispersion import dispersion_png, slowing_down_png
+    from fegran.figures.dispersion import dispersion_png, sigma_D_png, slowing_down_png
     from fegran.steady.problem import SteadyProblem
     from fegran.steady.solver import SteadySolver
     from fegran.steady.stability import spectrum
@@ -103,6 +103,9 @@ def stage_dynamics(ctx) -> dict:
                       "quasistatic_richardson": qs_rich, "inf_vs_quasistatic": sD[-1] / qs_rich - 1.0,
                       # sigma(D) ~ sigma_inf D/(D + D_half): D_half where sigma = sigma_inf/2
                       "D_half": float(np.interp(0.5, np.array(sD) / sD[-1], Ds))}
+    out["sigma_D"]["png"] = str(sigma_D_png(Ds, sD, sD[0] / Ds[0], qs, qs_rich, ctx.fig("sigma_D_grossman_f0.030.png"),
+                                            f"growth rate of k = pi against the mobility D, Grossman, L = {L_DYN:g}, "
+                                            f"f = {F_DYN} ({cD} P1 cells)"))
     # -- evolve runs started on one mode -----------------------------------------------------------
     nx = int(s["dyn_nx"])
     runs = []
