@@ -79,10 +79,7 @@ def friction_model(mesh, crs: CRSet, L: float, D: float, strip: StripState, nt_j
     sc = PETSc.ScalarType
     P = 1.0 / (L * strip.lam)
     c = lambda v: dolfinx.fem.Constant(mesh, sc(v))
-    fm = FrictionForms(crs, D=c(D), L=c(L), nt_jam=c(nt_jam), P_jam=c(P), p_floor=c(p_floor * P))
-    fm.strip_guess = lambda x: [1.0 / strip.Z_at(x[0]), np.full(x.shape[1], math.log(P)),
-                                np.zeros(x.shape[1])]
-    return fm
+    return FrictionForms(crs, D=c(D), L=c(L), nt_jam=c(nt_jam), P_jam=c(P), p_floor=c(p_floor * P))
 
 
 def _g0(c):
@@ -140,7 +137,7 @@ class Dispersion:
         for i in range(fm.n_fields):
             Vi, mi = W.sub(i).collapse()
             gi = dolfinx.fem.Function(Vi)
-            gi.interpolate(lambda x, i=i: fm.strip_guess(x)[i])
+            gi.interpolate(lambda x, i=i: fm.strip_guess(self.strip, x)[i])
             self.u0.x.array[np.asarray(mi)] = gi.x.array
         # scale the density to the discrete mass f (as Evolution.set_initial_state does)
         mass = dolfinx.fem.form(ufl.split(self.u0)[0] * self.dxL)

@@ -16,8 +16,8 @@ y-average of the 2D one (up to the common factor 1/2).  Nothing here knows
 which of the two it is.
 
 A time-dependent model that plugs into :class:`fegran.evolve.dispersion.Dispersion`
-provides the same four members: ``n_fields``, ``storage``, ``operators``, ``algebraic``
-(and ``base_state`` for the strip it is linearised about).
+provides the same members: ``n_fields``, ``storage``, ``operators``, ``algebraic``
+and ``strip_guess`` (the start of the solve for the strip it is linearised about).
 """
 from __future__ import annotations
 
@@ -56,6 +56,16 @@ class FrictionForms:
         """``p_j(nt) = P_j s^2``, ``s = (nt - nt_jam)_+/(1 - nt)`` (UFL)."""
         s = ufl.max_value(nt - self.nt_jam, 0.0) / (1.0 - nt)
         return self.P_jam * s * s
+
+    def strip_guess(self, strip, x) -> list:
+        """Nodal values of ``(nt, pi, q)`` of the strip ``strip`` (a StripState) at points ``x``:
+        ``1/Z(x)``, ``log(1/(L lam))``, 0 (the start of the discrete-strip solve)."""
+        import math
+
+        import numpy as np
+
+        n = x.shape[1]
+        return [1.0 / strip.Z_at(x[0]), np.full(n, math.log(1.0 / (strip.L * strip.lam))), np.zeros(n)]
 
     def fields(self, u: Sequence[Field]) -> dict:
         """Derived fields of ``u = ((nt, grad nt), (pi, grad pi), (q, grad q))``."""

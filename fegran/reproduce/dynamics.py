@@ -30,11 +30,12 @@ F_DYN = 0.030
 
 #: settings of this stage (merged into fegran.reproduce.stages.SETTINGS)
 DYNAMICS_SETTINGS: Dict[str, Dict[str, object]] = {
-    "quick": {"dyn_cells": (200, 400), "dyn_nx": 16, "dyn_eps": (-0.3, -0.15, 0.15, 0.3), "dyn_qs_n": (16, 32)},
-    "full": {"dyn_cells": (400, 800), "dyn_nx": 24, "dyn_eps": (-0.4, -0.2, -0.1, 0.1, 0.2, 0.4),
+    "quick": {"dyn_cells": (200, 400), "dyn_nx": 16, "dyn_eps": (-0.3, -0.15, 0.15, 0.3), "dyn_sd_ny": 24,
+              "dyn_qs_n": (16, 32)},
+    "full": {"dyn_cells": (400, 800), "dyn_nx": 24, "dyn_eps": (-0.4, -0.2, -0.1, 0.1, 0.2, 0.4), "dyn_sd_ny": 48,
              "dyn_qs_n": (24, 48)},
 }
-DYNAMICS_KEYS = ["dyn_cells", "dyn_nx", "dyn_eps", "dyn_qs_n"]
+DYNAMICS_KEYS = ["dyn_cells", "dyn_nx", "dyn_eps", "dyn_sd_ny", "dyn_qs_n"]
 
 #: the mode runs of section 1: (f, Delta, m, ny); y-cells chosen so that the 2D run's y-error
 #: stays below 1 % (it is measured in docs/dispersion.md)
@@ -101,8 +102,10 @@ def stage_dynamics(ctx) -> dict:
     out["sigma_D"] = {"k": math.pi, "delta": 1.0, "cells": cD, "D": Ds, "sigma": sD,
                       "sigma_over_D_small": sD[0] / Ds[0], "sigma_inf": sD[-1], "quasistatic": qs,
                       "quasistatic_richardson": qs_rich, "inf_vs_quasistatic": sD[-1] / qs_rich - 1.0,
-                      # sigma(D) ~ sigma_inf D/(D + D_half): D_half where sigma = sigma_inf/2
-                      "D_half": float(np.interp(0.5, np.array(sD) / sD[-1], Ds))}
+                      # sigma(D) = sigma_inf D/(D + D_*) <=> 1/sigma = 1/(c D) + 1/sigma_inf: the density
+                      # rate c D and the quasi-static rate in series; D_* from each point, against sigma_inf/c
+                      "D_star": [D * (sD[-1] / x - 1.0) for D, x in zip(Ds[:-1], sD[:-1])],
+                      "D_star_from_limits": sD[-1] / (sD[0] / Ds[0])}
     out["sigma_D"]["png"] = str(sigma_D_png(Ds, sD, sD[0] / Ds[0], qs, qs_rich, ctx.fig("sigma_D_grossman_f0.030.png"),
                                             f"growth rate of k = pi against the mobility D, Grossman, L = {L_DYN:g}, "
                                             f"f = {F_DYN} ({cD} P1 cells)"))
@@ -125,13 +128,14 @@ def stage_dynamics(ctx) -> dict:
     d_run = Dispersion(L_DYN, F_DYN, cells=nx)
     kc_run = d_run.k_c()
     sd_runs = []
+    ny_sd = int(s["dyn_sd_ny"])
     for e in s["dyn_eps"]:
         delta = (1.0 + e) * delta_c
-        cfg = EvolveConfig(L=L_DYN, f=F_DYN, delta=delta, nx=nx, ny=24, init_mode=1, init_amplitude=1e-3)
+        cfg = EvolveConfig(L=L_DYN, f=F_DYN, delta=delta, nx=nx, ny=ny_sd, init_mode=1, init_amplitude=1e-3)
         r = mode_growth(cfg, growth=1.0, dt_factor=0.01)
         sd_runs.append({"eps": e, "delta": delta, "sigma_fit": r["sigma_fit"], "sigma_run_mesh": r["sigma"],
                         "sigma_converged": d.sigma(kc / (1.0 + e)).real, "rel_diff": r["rel_diff"],
-                        "eps_run_mesh": delta * kc_run / math.pi - 1.0, "nx": nx, "ny": 24,
+                        "eps_run_mesh": delta * kc_run / math.pi - 1.0, "nx": nx, "ny": ny_sd,
                         "wall_time": r["wall_time"]})
     # the scaling law read off the curve: sigma = c eps (1 + b eps + ...); tau = 1/|sigma| ~ 1/(c |eps|)
     e1 = 0.025
@@ -169,8 +173,11 @@ def report_lines(r: dict) -> List[str]:
              f"quasi-static 2D strip (Delta = 1), {', '.join(str(q['n']) + '^2' for q in sd['quasistatic'])} P1: "
              f"{', '.join(format(q['rate'], '.6g') for q in sd['quasistatic'])}; Richardson "
              f"{sd['quasistatic_richardson']:.6g} | rel. {sd['inf_vs_quasistatic']:.1e} |")
-    L.append(f"| sigma(D) | sigma/D -> {sd['sigma_over_D_small']:.5g} as D -> 0; half the limit at D = "
-             f"{sd['D_half']:.3g} | – | not linear in D beyond D ~ 10 |")
+    dst = [x for x in sd["D_star"] if math.isfinite(x)]
+    L.append(f"| sigma(D), D = 1e-3 ... 1e8, {sd['cells']} cells | sigma/D -> {sd['sigma_over_D_small']:.5g} as D -> 0, "
+             f"sigma -> {sd['sigma_inf']:.5g}; D_* = D (sigma_inf/sigma - 1) from every D: {min(dst):.4g} ... "
+             f"{max(dst):.4g} | D_* = sigma_inf/(sigma/D)_0 = {sd['D_star_from_limits']:.4g} | sigma = sigma_inf D/(D + D_*) "
+             f"to {100 * (max(dst) / min(dst) - 1):.1f} % in D_*: linear in D only for D << D_* |")
     for x in dy["mode_runs"]:
         kind = "unstable" if x["sigma"] > 0 else "stable"
         L.append(f"| rate of mode m = {x['m']}, f = {x['f']}, Delta = {x['delta']:g} ({kind}) | evolve 2D "
