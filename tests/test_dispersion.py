@@ -54,12 +54,16 @@ def test_strip_k0_has_no_unstable_mode(d030):
     assert d030.q_active is False           # z_min > 1/nt_jam on this strip: q = 0 and dq = 0
 
 
-def test_k_c_equals_marginal_stability_k_c():
+@pytest.mark.parametrize("crs_name, f", [("grossman", 0.030), ("jr", 0.0378)])
+def test_k_c_equals_marginal_stability_k_c(crs_name, f):
     """The zero crossing converges at h^2 to the shooting k_c of (F130)-(F150); Richardson: 1e-6 relative."""
+    from fegran.constitutive.relations import get_crs
     from fegran.strip.stability import sigma_min
 
-    kref = math.sqrt(-sigma_min(L, 0.030, method="shooting"))
-    kc = [Dispersion(L, 0.030, cells=n).k_c() for n in (100, 200, 400)]
+    crs = get_crs(crs_name)
+    Lc = crs.convert_L(L)
+    kref = math.sqrt(-sigma_min(Lc, f, crs, method="shooting"))
+    kc = [Dispersion(Lc, f, crs, cells=n).k_c() for n in (100, 200, 400)]
     err = [abs(k / kref - 1.0) for k in kc]
     assert 3.6 < err[0] / err[1] < 4.4 and 3.6 < err[1] / err[2] < 4.4      # second order (measured 4.00)
     rich = (4.0 * kc[2] - kc[1]) / 3.0

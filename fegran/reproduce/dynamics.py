@@ -83,7 +83,11 @@ def stage_dynamics(ctx) -> dict:
     out["fastest"] = {}
     for delta in (3.0, 5.0, 8.0):
         fm = d.modes(delta)["fastest_mode"]
+        # cos(m pi y/Delta) has m/2 wavelengths in the box: m/2 dense clusters (m odd: one of
+        # them split between a wall and the middle); Delta k_max/(2 pi) is the same count for
+        # the fastest k of the continuum of k
         out["fastest"][f"{delta:g}"] = {"m": fm["m"], "k": fm["k"], "sigma": fm["sigma"],
+                                        "wavelengths": fm["m"] / 2.0, "delta_k_max_over_2pi": delta * k_m / (2 * math.pi),
                                         "delta_over_delta_c": delta * kc / math.pi}
     out["png_dispersion"] = str(dispersion_png(res, ctx.fig("dispersion_grossman_f0.030.png")))
     # -- sigma(D) and the quasi-static limit -----------------------------------------------------
@@ -184,8 +188,10 @@ def report_lines(r: dict) -> List[str]:
                  f"{x['nx']}x{x['ny']}, fitted: {x['sigma_fit']:.5g} ({x['wall_time']:.1f} s) | dispersion on the "
                  f"run's x-mesh ({x['nx']} cells): {x['sigma']:.5g} | rel. {x['rel_diff']:+.2%} |")
     for key, v in dy["fastest"].items():
-        L.append(f"| fastest admissible mode, Delta = {key} | m = {v['m']} (k = {v['k']:.4g}) | Delta/Delta_c = "
-                 f"{v['delta_over_delta_c']:.3g} | k_max = {cv['k_max']:.4g} |")
+        L.append(f"| fastest admissible mode, Delta = {key} | m = {v['m']} (k = {v['k']:.4g}): m/2 = "
+                 f"{v['wavelengths']:g} wavelength(s) (Delta k_max/2pi = {v['delta_k_max_over_2pi']:.3g}) | paper: "
+                 f"number of clusters of order Delta/Delta_c = {v['delta_over_delta_c']:.3g} | the two differ by "
+                 f"2 k_c/k_max = {2 * kc['richardson'] / cv['k_max']:.3g} |")
     L.append(f"| critical slowing down | sigma(eps) = c eps (1 + b eps), c = d sigma/d eps = {sdn['c']:.4g}, "
              f"b = {sdn['b']:.3g} (relaxation time 1/(c |eps|)); dispersion, {res_cells(dy)} cells | "
              f"sigma/(c eps) at eps = -0.025, +0.025: {sdn['ratio_at_pm_0.025'][0]:.4f}, "
@@ -197,7 +203,11 @@ def report_lines(r: dict) -> List[str]:
     L += ["", "Rates are in units of the heat-diffusion time t_0 (docs/evolve.md) with D = 1. The paper states that "
           "relaxation slows down close to the bifurcation; fegran measures it: the rate of the critical mode "
           "vanishes linearly in eps = Delta/Delta_c - 1 on both sides, so the relaxation (growth) time diverges "
-          "as 1/(c |eps|).", ""]
+          "as 1/(c |eps|). Each evolve run is compared with the dispersion relation on its own x-mesh (whose "
+          "threshold is its own); the rest of the difference is the run's y-mesh, and it grows as sigma -> 0 "
+          "near the threshold (docs/dispersion.md). The paper's cluster count Delta/Delta_c and the count of "
+          "the fastest mode (m/2 wavelengths) are compared in the rows above; the measured counts are those of "
+          "issue 11, section 2.", ""]
     return L
 
 
