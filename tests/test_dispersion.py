@@ -236,3 +236,22 @@ def test_reproduce_stage_dynamics(tmp_path):
     assert "## Linear dynamics of the strip" in report
     assert_png(res["png_dispersion"], colours=[(0.122, 0.467, 0.706)])
     assert_png(sd["png"])
+
+
+def test_cli_dispersion_failure_is_one_json_object_exit_3(tmp_path, capsys, monkeypatch):
+    """A solver failure: exit 3, one JSON object with converged = false and the history, no result file."""
+    from fegran.base.errors import ConvergenceError
+    from fegran.cli import main
+    import fegran.evolve.dispersion as dmod
+
+    def fail(self, *a, **k):
+        raise ConvergenceError("forced", history=[1e-3, 1e-5])
+
+    monkeypatch.setattr(dmod.Dispersion, "_steady", fail)
+    out = tmp_path / "d"
+    assert main(["dispersion", "--f", "0.03", "--cells", "20", "--out", str(out), "--json"]) == 3
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert len(lines) == 1
+    d = json.loads(lines[0])
+    assert d["converged"] is False and d["history"] == [1e-3, 1e-5] and "forced" in d["error"]
+    assert not (out / "dispersion.json").exists()

@@ -45,23 +45,36 @@ def cmd_dispersion(args) -> int:
     crs, L = _check(args)
     import time
 
-    import numpy as np
-
-    from fegran.base.jsonutil import write_json_atomic
+    from fegran.base.errors import ConvergenceError
     from fegran.cli.guard import lock_out, remove_previous
-    from fegran.evolve.dispersion import Dispersion
 
     t0 = time.perf_counter()
     out = Path(args.out)
     lock_out(out)
-    remove_previous(out, ["dispersion.json", "dispersion.png"])
+    remove_previous(out, ["dispersion.json", "dispersion.png"])     # no file of an earlier run stays
+    try:
+        return _compute(args, crs, L, out, t0)
+    except ConvergenceError as e:       # one JSON object with the failure and its history (exit 3)
+        emit(args, {"converged": False, "error": str(e), "history": e.history, "L": float(args.L), "f": args.f,
+                    "crs": crs.name}, human=lambda r: f"not converged: {r['error']}")
+        return 3
+
+
+def _compute(args, crs, L, out, t0) -> int:
+    import time
+
+    import numpy as np
+
+    from fegran.base.jsonutil import write_json_atomic
+    from fegran.evolve.dispersion import Dispersion
+
     d = Dispersion(L, args.f, crs, D=args.D, cells=args.cells, beta=args.beta)
     k_c = d.k_c()
     k_top = args.k_max if args.k_max is not None else (1.5 * k_c if k_c else 5.0)
     ks = np.linspace(0.0, k_top, args.nk)
     cv = d.curve(ks)
     k_m, s_m = d.k_max()
-    res = {"L": float(args.L), "L_crs": L, "f": args.f, "crs": crs.name, "D": args.D, "cells": args.cells,
+    res = {"converged": True, "L": float(args.L), "L_crs": L, "f": args.f, "crs": crs.name, "D": args.D, "cells": args.cells,
            "beta": args.beta, "k": cv["k"].tolist(), "sigma": cv["sigma"].tolist(),
            "sigma_imag": cv["sigma_imag"].tolist(), "k_c": k_c, "delta_c": (math.pi / k_c) if k_c else None,
            "k_max": k_m if k_c else None, "sigma_max": s_m if k_c else None,

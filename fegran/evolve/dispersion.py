@@ -133,7 +133,6 @@ class Dispersion:
     def _steady(self) -> None:
         """Discrete strip: backward-Euler steps of the 1D (k = 0) model with dt -> 1e12 (mass exact)."""
         fm, W = self.model, self.W
-        comps = []
         for i in range(fm.n_fields):
             Vi, mi = W.sub(i).collapse()
             gi = dolfinx.fem.Function(Vi)
@@ -177,11 +176,14 @@ class Dispersion:
                 x.array[:] -= step
                 if not np.all(np.isfinite(x.array)):
                     raise ConvergenceError("discrete strip: Newton produced a non-finite iterate",
-                                           history=self.steady_history)
+                                           history=[h["last_step"] for h in self.steady_history])
                 rel = float(np.max(np.abs(step)) / max(1.0, np.max(np.abs(x.array))))
                 if rel < 1e-13:
                     break
             self.steady_history.append({"dt": dtv, "newton_its": it + 1, "last_step": rel})
+        if rel > 1e-10:
+            raise ConvergenceError(f"discrete strip: Newton did not converge at dt = {dtv:g} (last relative "
+                                   f"step {rel:.2e})", history=[h["last_step"] for h in self.steady_history])
         g = dolfinx.fem.petsc.assemble_vector(Gf)
         self.steady_residual = float(g.norm())
         ksp.destroy()
@@ -258,15 +260,17 @@ class Dispersion:
         want = nev + 2
         tau = 1e-3 * self.D + 1e-6
         lead_prev = None
+        leads: List[float] = []
         for sweep in range(12):
             pairs = self._eps(tau, want)
             if k == 0.0:
                 pairs = [p for p in pairs if self._mass_share(p[1], p[2]) < 1e-6]
             if len(pairs) < min(nev, 1):
-                raise ConvergenceError(f"SLEPc found no eigenpair at k = {k:g} (target {tau:g})",
-                                       history=[{"target": tau}])
+                raise ConvergenceError(f"SLEPc found no eigenpair at k = {k:g} (target {tau:g}; history: "
+                                       "leading rates of the earlier targets)", history=leads)
             pairs.sort(key=lambda p: -p[0].real)
             lead = pairs[0][0].real
+            leads.append(lead)
             # settled: relative to the rate, or (near sigma = 0) to the scale of the spectrum found
             scale = max(abs(p[0]) for p in pairs)
             if lead < tau and lead_prev is not None and abs(lead - lead_prev) <= 1e-9 * abs(lead) + 1e-11 * scale:
@@ -274,7 +278,8 @@ class Dispersion:
             lead_prev = lead
             tau = lead + max(abs(lead), 1e-3 * self.D) + 1e-6
         else:
-            raise ConvergenceError(f"the leading eigenvalue at k = {k:g} did not settle", history=[])
+            raise ConvergenceError(f"the leading eigenvalue at k = {k:g} did not settle (history: the leading "
+                                   "rate at each target)", history=leads)
         return [(p[0], p[1] + 1j * p[2]) for p in pairs[:nev]]
 
     def sigma(self, k: float, nev: int = 1) -> Union[complex, List[complex]]:
