@@ -103,8 +103,8 @@ def test_modes_and_fastest(d030):
 def test_evolve_mode_rate_matches_dispersion(f, delta, m, ny, unstable):
     """A 2D run from the strip plus one eigenmode grows/decays at sigma(m pi/Delta) of its x-mesh, to 2 %.
 
-    Measured (nx = 16): -1.09 %, -0.90 %, +0.25 %, -0.53 %; the difference is the 2D run's
-    y-discretisation (6.1 %, 2.6 %, 1.25 % at ny = 18, 36, 72 for m = 3, Delta = 2), see docs/dispersion.md.
+    Measured (nx = 16): -1.09 %, -0.90 %, +0.25 %, -0.53 %; the difference is the 2D run's mesh
+    (6.1 %, 2.6 %, 1.25 % at ny = 18, 36, 72 for m = 3, Delta = 2), see docs/dispersion.md.
     """
     from fegran.evolve import EvolveConfig
     from fegran.evolve.growth import mode_growth
