@@ -47,6 +47,23 @@ def test_slepc_leading_rates_match_dense_qz(d030, k):
     assert np.allclose(s, ev[:3], rtol=1e-8, atol=1e-13)
 
 
+def test_1d_lumping_is_the_vertex_rule(d030):
+    """B's density block is diagonal with the trapezoid weights (h_{i-1} + h_i)/2 of the graded mesh,
+    as Evolution's vertex rule on the 2D mesh (compat.vertex_measure spells it per dolfinx version)."""
+    B = d030.B.copy().convert("dense").getDenseArray()
+    i = d030.map_n
+    Bnn = B[np.ix_(i, i)]
+    assert np.count_nonzero(Bnn - np.diag(np.diag(Bnn))) == 0
+    x = d030.W.sub(0).collapse()[0].tabulate_dof_coordinates()[:, 0]
+    o = np.argsort(x)
+    h = np.diff(x[o])
+    w = np.zeros(x.size)
+    w[o[:-1]] += 0.5 * h
+    w[o[1:]] += 0.5 * h
+    assert np.allclose(d030._w_mass, w, rtol=1e-13, atol=0)
+    assert np.allclose(np.diag(Bnn), w, rtol=1e-13, atol=0)        # d(nt)/d(nt) = 1 in the storage row
+
+
 def test_strip_k0_has_no_unstable_mode(d030):
     """At k = 0 (fixed mass) every rate is negative: the strip is stable against y-independent changes."""
     s = d030.sigma(0.0, nev=4)

@@ -214,39 +214,15 @@ def assemble_block_vector(b, L, a) -> None:
     fp.assemble_vector_block(b, L, a, bcs=[])
 
 
-class _TrapezoidPoints(np.ndarray):
-    """A quadrature table that UFL can put into a form signature (a numpy array it warns about)."""
-
-    def __new__(cls, values):
-        return np.asarray(values, dtype=float).view(cls)
-
-    def __str__(self) -> str:
-        return "trapezoid" + repr(self.tolist())
-
-
-class _TrapezoidFilter:
-    """Silences UFL's notice that it str()-s the table above into the form signature (that is the intent)."""
-
-    def filter(self, record) -> bool:
-        return "_TrapezoidPoints" not in record.getMessage()
-
-
 def vertex_measure(mesh):
     """``dx`` with the vertex (mass-lumping) rule, exact for the P1 mass.
 
-    On intervals the vertex rule is the trapezoid rule, given as a custom rule:
-    ffcx 0.5 returns early from its interval branch of the vertex scheme and
-    fails to compile any form with it.
+    On intervals the vertex rule is the 2-point Gauss-Lobatto (trapezoid) rule,
+    asked for as basix's ``"GLL"`` rule of degree 1: ffcx 0.5 returns early from
+    the interval branch of its own ``"vertex"`` scheme and fails to compile any
+    form with it.
     """
-    import logging
     import ufl
 
-    if mesh.topology.dim == 1:
-        ufl_log = logging.getLogger("UFL")
-        if not any(isinstance(f, _TrapezoidFilter) for f in ufl_log.filters):
-            ufl_log.addFilter(_TrapezoidFilter())
-        md = {"quadrature_rule": "custom", "quadrature_degree": 1,
-              "quadrature_points": _TrapezoidPoints([[0.0], [1.0]]), "quadrature_weights": _TrapezoidPoints([0.5, 0.5])}
-    else:
-        md = {"quadrature_rule": "vertex", "quadrature_degree": 1}
-    return ufl.Measure("dx", domain=mesh, metadata=md)
+    rule = "GLL" if mesh.topology.dim == 1 else "vertex"
+    return ufl.Measure("dx", domain=mesh, metadata={"quadrature_rule": rule, "quadrature_degree": 1})
