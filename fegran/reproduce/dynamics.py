@@ -57,15 +57,18 @@ def stage_dynamics(ctx) -> dict:
     # -- k_c: dispersion zero crossing vs shooting ---------------------------------------------
     t0 = time.perf_counter()
     k_shoot = math.sqrt(-sigma_min(L_DYN, F_DYN, method="shooting"))
-    kcs = []
+    kcs, kmax = [], []
     for n in s["dyn_cells"]:
-        kcs.append(Dispersion(L_DYN, F_DYN, cells=int(n)).k_c())
+        dn = Dispersion(L_DYN, F_DYN, cells=int(n))
+        kcs.append(dn.k_c())
+        kmax.append(dn.k_max())
     rich = (4.0 * kcs[1] - kcs[0]) / 3.0
     k_D100 = Dispersion(L_DYN, F_DYN, cells=int(s["dyn_cells"][0]), D=100.0).k_c()
     out["k_c"] = {"shooting": k_shoot, "cells": list(s["dyn_cells"]), "dispersion": kcs, "richardson": rich,
                   "rel_err": [k / k_shoot - 1.0 for k in kcs], "rel_err_richardson": rich / k_shoot - 1.0,
                   "order": math.log2(abs(kcs[0] / k_shoot - 1.0) / abs(kcs[1] / k_shoot - 1.0)),
-                  "D100": k_D100, "D100_vs_D1": k_D100 / kcs[0] - 1.0, "seconds": time.perf_counter() - t0}
+                  "D100": k_D100, "D100_vs_D1": k_D100 / kcs[0] - 1.0, "seconds": time.perf_counter() - t0,
+                  "k_max": [x[0] for x in kmax], "sigma_max": [x[1] for x in kmax]}
     # -- the curve and the admissible modes --------------------------------------------------
     d = Dispersion(L_DYN, F_DYN, cells=int(s["dyn_cells"][0]))
     kc = kcs[0]
@@ -170,6 +173,9 @@ def report_lines(r: dict) -> List[str]:
              f"{kc['dispersion'][1]:.10g} (order {kc['order']:.2f}); Richardson {kc['richardson']:.10g} | "
              f"shooting (F130)-(F150): {kc['shooting']:.10g} | rel. {kc['rel_err'][1]:.2e}; Richardson "
              f"{kc['rel_err_richardson']:.1e} |")
+    L.append(f"| k_max, sigma_max | {kc['cells'][0]} P1 cells: {kc['k_max'][0]:.6g}, {kc['sigma_max'][0]:.6g} | "
+             f"{kc['cells'][1]} P1 cells: {kc['k_max'][1]:.6g}, {kc['sigma_max'][1]:.6g} | rel. "
+             f"{kc['k_max'][1] / kc['k_max'][0] - 1:.1e}, {kc['sigma_max'][1] / kc['sigma_max'][0] - 1:.1e} |")
     L.append(f"| k_c independent of D | D = 1, {kc['cells'][0]} cells | D = 100, same mesh: {kc['D100']:.12g} | "
              f"rel. {kc['D100_vs_D1']:.1e} |")
     L.append(f"| sigma at k = 0 (fixed mass) | {cv['sigma_k0']:.4g} (no unstable mode) | – | – |")
