@@ -36,7 +36,7 @@ vector's size above 1e-6).  For small ``k > 0`` it is the branch that becomes
 the lateral instability, ``sigma ~ k^2``.
 
 Eigen solver: SLEPc Krylov-Schur, shift-and-invert at a target ``tau`` with
-``EPS_TARGET_REAL``; ``tau`` starts above zero and is moved above the largest
+``EPS_TARGET_REAL``; ``tau`` starts above zero and is moved just above the largest
 real part found until the leading eigenvalue no longer changes, so the
 eigenvalues nearest ``tau`` in real part are those of largest real part
 (checked against a dense QZ of the same pencil in ``tests/test_dispersion.py``).
@@ -258,8 +258,9 @@ class Dispersion:
             raise ParameterError("k", k, ">= 0 (finite)")
         self.matrices(k)
         want = nev + 2
-        tau = 1e-3 * self.D + 1e-6
-        lead_prev = None
+        # density rates scale with D while D is small and saturate (quasi-static limit) when it is large
+        tau = 1e-3 * min(self.D, 1.0) + 1e-9
+        lead_prev, below_prev = None, False
         leads: List[float] = []
         for sweep in range(12):
             pairs = self._eps(tau, want)
@@ -271,12 +272,20 @@ class Dispersion:
             pairs.sort(key=lambda p: -p[0].real)
             lead = pairs[0][0].real
             leads.append(lead)
-            # settled: relative to the rate, or (near sigma = 0) to the scale of the spectrum found
+            # settled: the target lies above the leading rate and the rate no longer moves (relative
+            # to itself, or near sigma = 0 to the scale of the spectrum found).  Two sweeps in a row
+            # with the target above it also settle it to 1e-6: the top of the spectrum is found, and
+            # what remains is round-off (it grows with D: the density rows scale with D/h^2)
             scale = max(abs(p[0]) for p in pairs)
-            if lead < tau and lead_prev is not None and abs(lead - lead_prev) <= 1e-9 * abs(lead) + 1e-11 * scale:
-                break
-            lead_prev = lead
-            tau = lead + max(abs(lead), 1e-3 * self.D) + 1e-6
+            below = lead < tau
+            if below and lead_prev is not None:
+                change = abs(lead - lead_prev)
+                if change <= 1e-9 * abs(lead) + 1e-11 * scale or (below_prev and change <= 1e-6 * abs(lead)):
+                    break
+            lead_prev, below_prev = lead, below
+            # next target just above the leading rate: shift-invert is accurate to ~tol |sigma - tau|
+            gap = lead - pairs[1][0].real if len(pairs) > 1 else abs(lead)
+            tau = lead + max(0.5 * abs(lead), 0.1 * gap, 1e-12)
         else:
             raise ConvergenceError(f"the leading eigenvalue at k = {k:g} did not settle (history: the leading "
                                    "rate at each target)", history=leads)
