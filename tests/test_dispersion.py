@@ -31,7 +31,10 @@ def d030():
 
 def _dense(d, k):
     A, B = d.matrices(k)
-    ev = sla.eigvals(A.copy().convert("dense").getDenseArray(), B.copy().convert("dense").getDenseArray())
+    # copy out of each dense Mat while it is alive: petsc4py 3.22's getDenseArray is a view
+    # into the Mat's storage, which a temporary's garbage collection frees (A then reads as B)
+    Ad, Bd = (M.copy().convert("dense") for M in (A, B))
+    ev = sla.eigvals(Ad.getDenseArray().copy(), Bd.getDenseArray().copy())
     ev = ev[np.isfinite(ev)]
     return ev[np.argsort(-ev.real)]
 
@@ -50,7 +53,8 @@ def test_slepc_leading_rates_match_dense_qz(d030, k):
 def test_1d_lumping_is_the_vertex_rule(d030):
     """B's density block is diagonal with the trapezoid weights (h_{i-1} + h_i)/2 of the graded mesh,
     as Evolution's vertex rule on the 2D mesh (compat.vertex_measure spells it per dolfinx version)."""
-    B = d030.B.copy().convert("dense").getDenseArray()
+    Bm = d030.B.copy().convert("dense")
+    B = Bm.getDenseArray().copy()
     i = d030.map_n
     Bnn = B[np.ix_(i, i)]
     assert np.count_nonzero(Bnn - np.diag(np.diag(Bnn))) == 0
