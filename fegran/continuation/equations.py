@@ -5,6 +5,7 @@ Newton matrix: pseudo-arclength (A1) with the weighted inner product (A2), and t
 from __future__ import annotations
 
 import math
+from typing import Optional
 
 import numpy as np
 from mpi4py import MPI
@@ -87,24 +88,36 @@ class SymmetryEquation:
     the residual: it only absorbs the odd residual component (round-off for
     a symmetric state) instead of ``delta z``, so the iteration converges to
     the same solution of ``R = G = 0`` with ``Yc = 0``.
+
+    ``row`` (owned entries of a linear functional ``c``, optional) replaces
+    ``Yc`` by ``c . z = 0``: with ``b`` the mode of lateral index m and
+    ``c = cos(m pi eta)`` (lumped), this keeps the strip free of mode m at the
+    m-th pitchfork (:mod:`fegran.continuation.pitchforks`), where the mode is
+    even for even m and ``Yc`` does not see it.
     """
 
-    def __init__(self, problem, odd: np.ndarray):
+    def __init__(self, problem, odd: np.ndarray, row: Optional[np.ndarray] = None):
         self.problem = problem
+        self.c = None if row is None else np.asarray(row, dtype=float)
         self.alpha = 0.0
         self.b = odd / max(float(problem.comm.allreduce(np.max(np.abs(odd)) if odd.size else 0.0,
                                                         op=MPI.MAX)), 1e-300)
 
     def scalar(self) -> BorderScalar:
         p = self.problem
-        yc_row = amplitude_scalar(p, 0.0).row
+        if self.c is None:
+            row, residual = amplitude_scalar(p, 0.0).row, p.Yc
+        else:
+            n = self.c.size
+            row = lambda system: self.c                                            # noqa: E731
+            residual = lambda: p.comm.allreduce(float(np.dot(self.c, p.z.x.array[:n])), op=MPI.SUM)  # noqa: E731
         return BorderScalar(
             name="alpha",
             get=lambda: self.alpha,
             set=lambda v: setattr(self, "alpha", float(v)),
             column=lambda system: self.b,
-            row=yc_row,
+            row=row,
             corner=lambda system: np.zeros(system.m),
-            residual=p.Yc,
+            residual=residual,
             var=None,
         )
