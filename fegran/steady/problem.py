@@ -342,13 +342,15 @@ class SteadyProblem:
             self._strip = shoot(self.L, self.f, self.crs)
         return self._strip
 
-    def initial_guess(self, perturb: float = 0.0, mode: Optional[Callable[[np.ndarray], np.ndarray]] = None) -> None:
+    def initial_guess(self, perturb: float = 0.0, mode: Optional[Callable[[np.ndarray], np.ndarray]] = None,
+                      lateral: int = 1) -> None:
         r"""Set ``z`` and ``lam`` to the strip state, optionally plus the critical lateral mode.
 
-        ``z = Z(x) + A cos(pi eta) Y(x)/F(Z(x))``: the paper's (F120)/(F180)
+        ``z = Z(x) + A cos(j pi eta) Y(x)/F(Z(x))``: the paper's (F120)/(F180)
         perturbation ``psi = Psi + A Y(x) cos(k y)`` with ``Y(0) = 1`` and
-        ``k = pi/Delta`` (the longest mode that fits the box with zero-flux
-        side walls, F30), mapped to z to first order (``dz = dpsi/F``).
+        ``k = j pi/Delta`` (``j = lateral``; j = 1 is the longest mode that
+        fits the box with zero-flux side walls, F30), mapped to z to first
+        order (``dz = dpsi/F``).
         ``mode`` is ``Y(x)``; by default the lowest eigenmode of (F130)-(F150)
         from :mod:`fegran.strip.stability` (:func:`critical_mode_shape`).  The
         start with ``-A`` is the mirror image (eta -> 1 - eta) of the start with ``A``.
@@ -357,6 +359,9 @@ class SteadyProblem:
         A = float(perturb)
         if not math.isfinite(A):
             raise ParameterError("perturb", A, "finite")
+        if int(lateral) != lateral or lateral < 0:
+            raise ParameterError("lateral", lateral, "an integer >= 0")
+        j = int(lateral)
         if A != 0.0 and mode is None:
             if self._mode is None or self._mode[0] is not s:
                 self._mode = (s, critical_mode_shape(s))
@@ -367,7 +372,7 @@ class SteadyProblem:
             Z = s.Z_at(x[0])
             if A == 0.0:
                 return Z
-            return Z + A * np.cos(np.pi * x[1]) * mode(x[0]) / crs.F(Z)
+            return Z + A * np.cos(j * np.pi * x[1]) * mode(x[0]) / crs.F(Z)
 
         guess = dolfinx.fem.Function(self.V)
         guess.interpolate(z0)
