@@ -65,7 +65,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 from mpi4py import MPI
@@ -77,7 +77,7 @@ import ufl
 
 from fegran.constitutive.relations import CLOSE_PACKED_TOL
 from fegran.base.errors import ConvergenceError, ParameterError
-from fegran.steady.solver import SteadySolver, amplitude_scalar, attach_border_pc
+from fegran.steady.solver import BorderScalar, SteadySolver, amplitude_scalar, attach_border_pc
 from fegran.steady.stability import LinearStability, Spectrum
 from fegran.continuation.records import State, BranchPoint, Branch, Pitchfork, ContinuationResult, wall_clusters
 from fegran.continuation.equations import ArclengthEquation, SymmetryEquation
@@ -148,6 +148,8 @@ class DeltaContinuation:
         self._lumped = self._lumped_mass()
         self.stability = LinearStability(problem, metric=stability, nev=nev) if stability else None
         self.psi = LinearStability(problem, metric="psi", nev=4)
+        #: called with every recorded point (its state is the problem's): extra functionals, kept states
+        self.point_hooks: List[Callable[[BranchPoint], None]] = []
 
     # -- state ----------------------------------------------------------------------
     def get_state(self) -> State:
@@ -232,6 +234,8 @@ class DeltaContinuation:
             pt.stable, pt.n_unstable = sp.stable, sp.n_unstable
             pt.sigma = [float(v.real) for v in sp.sigma[:4]]
             pt.sigma_imag = [float(v.imag) for v in sp.sigma[:4]]
+        for hook in self.point_hooks:
+            hook(pt)
         branch.points.append(pt)
         log.info("%-5s %-9s Delta = %.6f  Yc = %+.6f  z_min = %.4g  its = %d%s", branch.name, mode, pt.delta,
                  pt.Yc, zmin, its, "" if pt.stable is None else ("  stable" if pt.stable else
@@ -413,9 +417,19 @@ class DeltaContinuation:
         return self.comm.allreduce(float(np.dot(row, w)), op=MPI.SUM)
 
     # -- branch switching --------------------------------------------------------------------
-    def switch_branch(self, pf: Pitchfork, sign: int, delta_stop: float, delta_min: float) -> Branch:
-        """Leave the pitchfork along ``sign * phi_c`` by amplitude steps (A3), then pseudo-arclength (A1)."""
-        br = Branch("+" if sign > 0 else "-", int(sign))
+    def switch_branch(self, pf: Pitchfork, sign: int, delta_stop: float, delta_min: float,
+                      amplitude: Optional[Callable[[float], BorderScalar]] = None,
+                      name: Optional[str] = None) -> Branch:
+        """Leave the pitchfork along ``sign * phi_c`` by amplitude steps (A3), then pseudo-arclength (A1).
+
+        ``amplitude(target)``: the amplitude equation as a border scalar with
+        Delta as its unknown (default (A3), ``Yc = target``); ``pf.mode`` must
+        be normalised so that it changes that amplitude by 1 to first order.
+        The m-th pitchfork uses the lateral amplitude of
+        :func:`fegran.continuation.pitchforks.lateral_amplitude_scalar`.
+        """
+        amplitude = amplitude or (lambda target: amplitude_scalar(self.problem, target))
+        br = Branch(name or ("+" if sign > 0 else "-"), int(sign))
         t0 = time.perf_counter()
         x_bif = pf.state
         xs: List[State] = [x_bif]
@@ -434,8 +448,7 @@ class DeltaContinuation:
                 guess.delta = x_bif.delta + c * yc**2
             guess.z = np.maximum(guess.z, 1.0)
             self.set_state(guess)
-            solver = SteadySolver(self.problem, self.preset, self.options,
-                                  extra_scalars=[amplitude_scalar(self.problem, yc)])
+            solver = SteadySolver(self.problem, self.preset, self.options, extra_scalars=[amplitude(yc)])
             try:
                 its = solver.solve(f"failed_amplitude_{br.name}{j}").iterations
             except ConvergenceError:

@@ -238,3 +238,50 @@ def locate_pitchforks(problem, delta_max: float, m_max: Optional[int] = None, co
     strip = cont.get_state()
     finder = PitchforkFinder(cont, **kwargs)
     return [finder.locate(m, d1, strip) for m, d1 in enumerate(preds, start=1)]
+
+
+# --------------------------------------------------------------------------- the amplitude of lateral mode m
+def lateral_amplitude(problem, weights: np.ndarray, m: int) -> float:
+    r"""``A_m = sum_j W_j cos(m pi eta_j) n_j / sum_j W_j n_j``, ``n = 1/z``: the cos(m pi y/Delta) content of the density.
+
+    Zero on the discrete strip for ``0 < m < 2 ny`` (see the module
+    docstring); for m = 1 it plays the role of ``Yc`` (A_1 > 0: mass towards
+    y = 0).  Collective.
+    """
+    n = weights.size
+    eta = problem.V.tabulate_dof_coordinates()[:n, 1]
+    dens = 1.0 / problem.z.x.array[:n]
+    num = problem.comm.allreduce(float(np.dot(weights * np.cos(m * math.pi * eta), dens)), op=MPI.SUM)
+    den = problem.comm.allreduce(float(np.dot(weights, dens)), op=MPI.SUM)
+    return num / den
+
+
+def lateral_amplitude_scalar(problem, weights: np.ndarray, m: int, target: float):
+    r"""Delta as an extra unknown, fixed by ``A_m(z) = target`` (the amplitude equation (A3) of the m-th pitchfork).
+
+    As :func:`fegran.steady.solver.amplitude_scalar` (which fixes ``Yc``), for the
+    branch of lateral mode m: for even m the mode is mirror-symmetric and
+    ``Yc`` does not see it.  ``A_m`` does not depend on Delta or lam (zero corner).
+    """
+    from fegran.steady.solver import BorderScalar
+
+    n = weights.size
+    eta = problem.V.tabulate_dof_coordinates()[:n, 1]
+    c = weights * np.cos(m * math.pi * eta)
+    comm = problem.comm
+    t = float(target)
+
+    def row(system) -> np.ndarray:
+        z = problem.z.x.array[:n]
+        dens = 1.0 / z
+        num = comm.allreduce(float(np.dot(c, dens)), op=MPI.SUM)
+        den = comm.allreduce(float(np.dot(weights, dens)), op=MPI.SUM)
+        return -(c - (num / den) * weights) / (den * z**2)        # d(num/den)/dz, dn/dz = -1/z^2
+
+    def set_delta(v: float) -> None:
+        problem.parameters["delta"].value = v
+
+    return BorderScalar(name="delta", get=lambda: problem.delta, set=set_delta,
+                        column=lambda system: system.owned_vector(problem.lazy_form("dR_ddelta")),
+                        row=row, corner=lambda system: np.zeros(system.m),
+                        residual=lambda: lateral_amplitude(problem, weights, m) - t, var=problem.var["delta"])

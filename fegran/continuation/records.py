@@ -61,6 +61,7 @@ class BranchPoint:
     n_unstable: Optional[int] = None
     sigma: List[float] = field(default_factory=list)        #: smallest Re(sigma) (stability2d)
     sigma_imag: List[float] = field(default_factory=list)
+    extra: dict = field(default_factory=dict)   #: functionals added by DeltaContinuation.point_hooks
 
     def as_dict(self) -> dict:
         return asdict(self)
