@@ -17,9 +17,13 @@ step ``du = -J^{-1} F`` times one number,
 So deflation needs no new linear algebra: :class:`DeflatedSolver` is the
 bordered SNES of :class:`~fegran.steady.solver.SteadySolver` (every preset,
 the bound ``z >= 1``, MPI) with a line-search *pre-check* that scales SNES's
-direction by ``tau`` (PETSc's direction is ``y = J^{-1} F = -du``).  The
-line search is ``basic`` (full deflated steps; a backtracking search on the
-undeflated ``||F||`` would fight the deflation).
+direction by ``tau`` (PETSc's direction is ``y = J^{-1} F = -du``).  A
+backtracking search on the undeflated ``||F||`` fights the deflation (measured:
+it stops at the first step), so a solve tries, from the same start, the
+line searches of :data:`STRATEGIES` in turn: full deflated steps
+(``basic``), PETSc's ``l2`` search and half steps.  Which one works depends
+on the start (measured at Delta = 3, 16x18: each of them finds states that
+the others miss).
 
 The norm.  ``u`` is the density ``n = 1/z`` (the cluster, ``z ~ 1``, and the
 gas, ``z ~ 100``, then weigh alike), in the lumped L2 norm of the reference
@@ -52,8 +56,12 @@ from fegran.steady.solver import SolveResult, SteadySolver
 
 log = logging.getLogger("fegran.continuation")
 
-#: SNES options of a deflated solve (over the SteadySolver defaults): full steps, more iterations
-DEFLATION_OPTIONS: Dict[str, object] = {"snes_linesearch_type": "basic", "snes_max_it": 60}
+#: SNES options of the deflated solves (over the SteadySolver defaults), tried in this order from one start
+STRATEGIES: List[Dict[str, object]] = [
+    {"snes_linesearch_type": "basic", "snes_max_it": 60},
+    {"snes_linesearch_type": "l2", "snes_max_it": 60},
+    {"snes_linesearch_type": "basic", "snes_linesearch_damping": 0.5, "snes_max_it": 120},
+]
 
 
 class DeflationOperator:
@@ -110,16 +118,21 @@ class DeflatedSolver:
     """
 
     def __init__(self, problem, weights: np.ndarray, preset: str = "lu", options: Optional[Dict[str, object]] = None,
-                 power: float = 2.0, shift: float = 1.0, same_tol: float = 1e-6):
-        opts = dict(DEFLATION_OPTIONS)
-        opts.update(options or {})
+                 power: float = 2.0, shift: float = 1.0, same_tol: float = 1e-6,
+                 strategies: Optional[List[Dict[str, object]]] = None):
         self.problem = problem
-        self.solver = SteadySolver(problem, preset, opts, prefix="fegran_deflated_")
+        self.solvers: List[SteadySolver] = []
+        for k, strat in enumerate(strategies or STRATEGIES):
+            opts = dict(strat)
+            opts.update(options or {})
+            sv = SteadySolver(problem, preset, opts, prefix=f"fegran_deflated{k}_")
+            sv.snes.setLineSearchPreCheck(self._precheck)
+            self.solvers.append(sv)
         self.n = problem.V.dofmap.index_map.size_local
         self.op = DeflationOperator(problem.comm, weights, power, shift)
         self.same_tol = float(same_tol)
         self.taus: List[float] = []
-        self.solver.snes.setLineSearchPreCheck(self._precheck)
+        self.strategy: Optional[int] = None       #: index of the strategy of the last success
 
     def add(self, z: np.ndarray) -> None:
         """Deflate the state with owned z dofs ``z``."""
@@ -133,14 +146,32 @@ class DeflatedSolver:
 
     def solve(self, failure_name: str = "failed_deflated") -> SolveResult:
         """Deflated Newton from the problem's current state; ConvergenceError if it fails or finds a known state."""
-        self.taus = []
-        res = self.solver.solve(failure_name)
-        z = self.problem.z.x.array[: self.n]
-        d = self.op.distances(z)
-        if d and min(d) < self.same_tol:
-            raise ConvergenceError(f"deflated Newton returned known state {int(np.argmin(d))} "
-                                   f"(distance {min(d):.2e})", history=res.history)
-        return res
+        p = self.problem
+        z0, lam0 = p.z.x.array.copy(), p.lam
+        errors: List[str] = []
+        history: List[float] = []
+        for k, sv in enumerate(self.solvers):
+            p.z.x.array[:] = z0
+            p.lam = lam0
+            self.taus = []
+            try:
+                res = sv.solve(failure_name)
+            except ConvergenceError as e:
+                errors.append(str(e).split(" residual history")[0])
+                history = e.history
+                continue
+            d = self.op.distances(p.z.x.array[: self.n])
+            if d and min(d) < self.same_tol:          # SNES's test fired next to a known state
+                errors.append(f"returned known state {int(np.argmin(d))} (distance {min(d):.2e})")
+                history = res.history
+                continue
+            self.strategy = k
+            return res
+        p.z.x.array[:] = z0
+        p.lam = lam0
+        raise ConvergenceError("deflated Newton failed with every line search: " + "; ".join(errors),
+                               history=history)
 
     def destroy(self) -> None:
-        self.solver.destroy()
+        for sv in self.solvers:
+            sv.destroy()

@@ -5,7 +5,7 @@ starting guesses, and from each guess repeated *deflated* Newton solves
 (:mod:`fegran.continuation.deflation`) until it fails; every state found is
 deflated at once, so no solve can return it again.
 
-Starting guesses (in this order):
+Starting guesses:
 
 1. the strip, Newton from the 1D shooting profile (``j = 0``);
 2. the strip plus a lateral mode, ``z = Z + A cos(j pi eta) Y(x)/F(Z)``
@@ -15,7 +15,8 @@ Starting guesses (in this order):
    signs, the amplitudes ``amplitudes``: ``j`` islands' worth of lateral
    structure, at the walls (``A < 0`` puts density at eta = 0 for odd j) or
    between them;
-3. any states passed in (``extra``: e.g. points of continuation branches).
+and, right after the strip, any states passed in (``extra``: points of
+continuation branches, or the states found at a nearby Delta, :meth:`StateSearch.seeds`).
 
 Mirror pairs.  The problem is symmetric under ``y -> Delta - y``
 (:class:`fegran.steady.stability.Reflection`).  When a state is found its
@@ -47,6 +48,7 @@ from fegran.base.errors import ConvergenceError, ParameterError
 from fegran.steady.stability import LinearStability, Reflection
 from fegran.strip.stability import solve_stability
 from fegran.continuation.deflation import DeflatedSolver
+from fegran.continuation.pitchforks import lateral_amplitude
 from fegran.continuation.records import State
 
 log = logging.getLogger("fegran.continuation")
@@ -86,6 +88,7 @@ class FoundState:
     found_from: str                          #: the guess (or "mirror of k")
     newton_iterations: int
     mass_error: float
+    amplitudes: List[float] = field(default_factory=list)    #: lateral amplitudes A_1..A_jmax (A3m)
     z: np.ndarray = field(repr=False, default=None)          #: owned z dofs
 
     @property
@@ -100,7 +103,7 @@ class FoundState:
     def as_dict(self) -> dict:
         d = {k: getattr(self, k) for k in ("index", "Yc", "lam", "z_min", "z_max", "close_packed_area", "islands",
                                            "positions", "n_unstable", "sigma", "mirror_of", "found_from",
-                                           "newton_iterations", "mass_error")}
+                                           "newton_iterations", "mass_error", "amplitudes")}
         d["stable"] = self.stable
         return d
 
@@ -179,13 +182,13 @@ class StateSearch:
     def guesses(self, extra: Sequence[Tuple[str, State]] = ()) -> List[Tuple[str, Callable[[], None]]]:
         p = self.problem
         out: List[Tuple[str, Callable[[], None]]] = [("strip", lambda: p.initial_guess())]
+        for label, x in extra:
+            out.append((label, (lambda x=x: self._set(x))))
         for j in range(1, self.j_max + 1):
             for a in self.amplitudes:
                 for sgn in (+1, -1):
                     out.append((f"j={j} A={sgn * a:+g}",
                                 (lambda j=j, A=sgn * a: p.initial_guess(A, lateral=j))))
-        for label, x in extra:
-            out.append((label, (lambda x=x: self._set(x))))
         return out
 
     def _set(self, x: State) -> None:
@@ -207,7 +210,9 @@ class StateSearch:
         st = FoundState(index=len(self.states), Yc=p.Yc(), lam=p.lam, z_min=zmin, z_max=zmax,
                         close_packed_area=p.close_packed_area(), islands=islands, positions=pos,
                         n_unstable=n_unst, sigma=sig, mirror_of=mirror_of, found_from=found_from,
-                        newton_iterations=its, mass_error=p.mass_error(), z=p.z.x.array[: self.n].copy())
+                        newton_iterations=its, mass_error=p.mass_error(),
+                        amplitudes=[lateral_amplitude(p, self.weights, j) for j in range(1, max(self.j_max, 1) + 1)],
+                        z=p.z.x.array[: self.n].copy())
         self.states.append(st)
         self.deflated.add(st.z)
         log.info("state %d (%s): Yc = %+.4f, %d cluster(s) at %s, z_min = %.4g, %s", st.index, found_from, st.Yc,
@@ -244,7 +249,7 @@ class StateSearch:
                                           "last_residual": e.history[-1] if e.history else None})
                     break
                 self.attempts.append({"guess": label, "repeat": rep, "outcome": f"state {len(self.states)}",
-                                      "iterations": res.iterations})
+                                      "iterations": res.iterations, "line_search": self.deflated.strategy})
                 self._add_with_mirror(label, res.iterations)
         if not self.states:
             raise ConvergenceError(f"no steady state converged from any of {len(self.attempts)} guesses "
@@ -254,6 +259,17 @@ class StateSearch:
         p = self.problem
         return StatesResult(L=p.L, f=p.f, delta=p.delta, states=self.states, attempts=self.attempts,
                             seconds=time.perf_counter() - t0, j_max=self.j_max, delta_c_1d=self.delta_c_1d)
+
+    @staticmethod
+    def seeds(result: "StatesResult") -> List[Tuple[str, State]]:
+        """The states of another search on the same mesh (e.g. at a nearby Delta) as extra guesses (defcon's
+        "continue every known state to the next parameter value, then deflate"); mirror partners are left
+        out (the search forms mirror images itself)."""
+        out = []
+        for s in result.states:
+            if s.mirror_of is None or s.mirror_of > s.index:
+                out.append((f"state {s.index} at Delta = {result.delta:g}", State(s.z, s.lam, result.delta)))
+        return out
 
     def set_state(self, st: FoundState) -> None:
         """Put a found state into the problem (for writing its fields)."""

@@ -22,6 +22,7 @@ from typing import Dict, List
 import numpy as np
 
 from fegran.reproduce.cache import Context, Stage
+from fegran.reproduce.states import stage_states
 
 
 L_PAPER = 1.25e4
@@ -31,9 +32,14 @@ DELTA_C_PAPER = 1.28
 #: resolution and run-length settings; "quick" must finish in minutes on 2 cores
 SETTINGS: Dict[str, Dict[str, object]] = {
     "quick": {"curve_n": 24, "cells": 160, "nx": 32, "ny": 16, "evolve_nx": 24, "evolve_t_end": 5000.0,
-              "coarsen_nx": 12, "coarsen_t_end": 1e6, "coarsen_snap": 10},
+              "coarsen_nx": 12, "coarsen_t_end": 1e6, "coarsen_snap": 10,
+              "states": {"diagram_nx": 12, "diagram_ny": 12, "diagram_delta": 2.0, "nx": 12, "ny_per": 4.0,
+                         "deltas": [2.0], "jr_deltas": [], "refined": None, "refined_delta": None}},
     "full": {"curve_n": 60, "cells": 400, "nx": 96, "ny": 64, "evolve_nx": 32, "evolve_t_end": 20000.0,
-             "coarsen_nx": 24, "coarsen_t_end": 1e6, "coarsen_snap": 10},
+             "coarsen_nx": 24, "coarsen_t_end": 1e6, "coarsen_snap": 10,
+             "states": {"diagram_nx": 16, "diagram_ny": 18, "diagram_delta": 3.0, "nx": 16, "ny_per": 6.0,
+                        "deltas": [2.0, 3.0, 5.0], "jr_deltas": [2.0, 3.0], "refined": [24, 9.0],
+                        "refined_delta": 3.0}},
 }
 
 
@@ -337,6 +343,7 @@ STAGES: List[Stage] = [
     Stage("fig3", stage_fig3, [], needs=["steady", "wnl", "evolve"], title="Fig. 3: Yc(Delta), MT420 and the 2D branch"),
     Stage("coarsening", stage_coarsening, ["coarsen_nx", "coarsen_t_end", "coarsen_snap"], needs=["marginal", "wnl"],
           title="Fig. 4: coarsening at Delta = 5"),
+    Stage("states", stage_states, ["states"], title="Every steady state, all branches, the selection claim"),
 ]
 
 
