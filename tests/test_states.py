@@ -158,3 +158,23 @@ def test_cli_states_mpi_matches_serial(tmp_path):
         assert s["Yc"] == pytest.approx(t["Yc"], abs=1e-8)
         assert s["z_min"] == pytest.approx(t["z_min"], rel=1e-8)
         assert (s["islands"], s["n_unstable"], s["mirror_of"]) == (t["islands"], t["n_unstable"], t["mirror_of"])
+
+
+@pytest.mark.slow
+def test_reproduce_stage_states(tmp_path, monkeypatch):
+    """The stage on a tiny setting: diagram to Delta = 2, deflation chain 2 -> 3, the verdict, the figure."""
+    import fegran.reproduce as rp
+    from pngcheck import LINE_BLUE, assert_png
+
+    tiny = dict(rp.SETTINGS["quick"])
+    tiny["states"] = {"diagram_nx": 12, "diagram_ny": 12, "diagram_delta": 2.0, "nx": 12, "ny_per": 4.0,
+                      "deltas": [2.0, 3.0], "jr_deltas": [], "refined": None, "refined_delta": None}
+    monkeypatch.setitem(rp.SETTINGS, "tiny", tiny)
+    res = rp.reproduce(tmp_path, mode="tiny", only=["states"])["stages"]["states"]
+    assert [pf["m"] for pf in res["diagram"]["pitchforks"]] == [1, 2]
+    for r in res["points"]:
+        # the corner-island pair is found (at Delta = 3 only through the seeds from Delta = 2) and stable
+        assert len(r["corner_island_states"]) == 2, r["states"]
+        assert r["states"][0]["found_from"] == "strip" and r["states"][0]["n_unstable"] >= 2
+    assert_png(res["png"], colours=[LINE_BLUE, (0.173, 0.627, 0.173)])      # m = 1 (C0) and m = 2 (C2)
+    assert "Every steady state and the selection claim" in (tmp_path / "report.md").read_text()

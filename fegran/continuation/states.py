@@ -118,6 +118,7 @@ class StatesResult:
     seconds: float
     j_max: int
     delta_c_1d: float
+    coords: Optional[np.ndarray] = field(default=None, repr=False)   #: owned dof coordinates (x, eta)
 
     def as_dict(self) -> dict:
         return {"L": self.L, "f": self.f, "delta": self.delta, "n_states": len(self.states),
@@ -258,17 +259,35 @@ class StateSearch:
                                             if a.get("last_residual") is not None])
         p = self.problem
         return StatesResult(L=p.L, f=p.f, delta=p.delta, states=self.states, attempts=self.attempts,
-                            seconds=time.perf_counter() - t0, j_max=self.j_max, delta_c_1d=self.delta_c_1d)
+                            seconds=time.perf_counter() - t0, j_max=self.j_max, delta_c_1d=self.delta_c_1d,
+                            coords=p.V.tabulate_dof_coordinates()[: self.n, :2].copy())
 
-    @staticmethod
-    def seeds(result: "StatesResult") -> List[Tuple[str, State]]:
-        """The states of another search on the same mesh (e.g. at a nearby Delta) as extra guesses (defcon's
-        "continue every known state to the next parameter value, then deflate"); mirror partners are left
-        out (the search forms mirror images itself)."""
+    def seeds(self, result: "StatesResult") -> List[Tuple[str, State]]:
+        """The states of another search (e.g. at a nearby Delta) as extra guesses: defcon's "continue every
+        known state to the next parameter value, then deflate".
+
+        The states are moved to this problem's mesh by linear interpolation
+        on the reference square ``(x, eta)`` (both meshes cover it; ``y =
+        Delta eta``, so a corner island stays a corner island), from the
+        gathered dofs of ``result``.  Mirror partners are left out (the
+        search forms mirror images itself).  Collective.
+        """
+        from scipy.interpolate import LinearNDInterpolator, NearestNDInterpolator
+
+        gather = lambda a: np.concatenate(self.comm.allgather(np.asarray(a)))  # noqa: E731
+        src = gather(result.coords)
+        dst = self.problem.V.tabulate_dof_coordinates()[: self.n, :2]
         out = []
         for s in result.states:
-            if s.mirror_of is None or s.mirror_of > s.index:
-                out.append((f"state {s.index} at Delta = {result.delta:g}", State(s.z, s.lam, result.delta)))
+            if s.mirror_of is not None and s.mirror_of < s.index:
+                continue
+            zs = gather(s.z)
+            z = LinearNDInterpolator(src, zs)(dst)
+            bad = ~np.isfinite(z)
+            if bad.any():                                  # round-off outside the hull: nearest dof
+                z[bad] = NearestNDInterpolator(src, zs)(dst[bad])
+            out.append((f"state {s.index} at Delta = {result.delta:g}",
+                        State(np.maximum(z, 1.0), s.lam, self.problem.delta)))
         return out
 
     def set_state(self, st: FoundState) -> None:

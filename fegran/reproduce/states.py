@@ -14,7 +14,7 @@ stage tests it with steady states and their spectra:
   Delta = 3);
 * for each point: the list of states, which are stable, and whether the stable
   ones are exactly the corner-island mirror pair; ``full`` also repeats Delta = 3
-  on a refined mesh.
+  on a refined mesh (seeded by the coarse mesh's states there, interpolated).
 
 Settings: ``SETTINGS[mode]["states"]`` of :mod:`fegran.reproduce.stages`.
 """
@@ -38,7 +38,7 @@ def _search(L: float, f: float, crs, delta: float, nx: int, ny_per: float, seeds
     t0 = time.perf_counter()
     p = SteadyProblem(L, f, delta, crs=crs, nx=nx, ny=ny)
     s = StateSearch(p)
-    res = s.run(extra=StateSearch.seeds(seeds) if seeds is not None else ())
+    res = s.run(extra=s.seeds(seeds) if seeds is not None else ())
     tol = delta / ny
     stable = [x for x in res.states if x.stable]
     corner = [x.index for x in stable if x.corner_island(delta, tol)]
@@ -73,18 +73,20 @@ def stage_states(ctx: Context) -> dict:
                                                            if q["n_unstable"] is not None})}
                                     for b in [dia["strip"]] + dia["branches"]])
     prev = None
+    found = {}
     overlay: List[dict] = []
     for delta in cfg["deltas"]:
         r, res, _ = _search(L_STUDY, F_STUDY, g, float(delta), nx, ny_per, seeds=prev)
         r["label"] = f"Grossman, L = {L_STUDY:g}, f = {F_STUDY}"
-        prev = res
+        prev = found[float(delta)] = res
         out["points"].append(r)
         if float(delta) <= dstop:
             overlay.append(r)
     if cfg.get("refined"):
         nxr, nyr = cfg["refined"]
         d = float(cfg["refined_delta"])
-        r, _, _ = _search(L_STUDY, F_STUDY, g, d, int(nxr), float(nyr), seeds=None)
+        # seeded by the coarse mesh's states at the same Delta (interpolated), plus the usual guesses
+        r, _, _ = _search(L_STUDY, F_STUDY, g, d, int(nxr), float(nyr), seeds=found.get(d))
         r["label"] = f"Grossman, L = {L_STUDY:g}, f = {F_STUDY} (refined mesh)"
         out["points"].append(r)
     jr = get_crs("jr")
