@@ -121,7 +121,7 @@ def run(args) -> int:
     from mpi4py import MPI
 
     from fegran.base.errors import ConvergenceError
-    from fegran.base.io import state_functions, vtk_path, write_json, write_state, write_vtk
+    from fegran.base.io import state_functions, write_json, write_state, write_vtk
     from fegran.cli.guard import lock_out
     from fegran.continuation.states import StateSearch
     from fegran.steady.problem import SteadyProblem

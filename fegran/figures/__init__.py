@@ -2,15 +2,17 @@
 
 * :mod:`~fegran.figures.base` -- ``new_figure``, the marginal-stability and WNL curves
 * :mod:`~fegran.figures.branch` -- the continuation's branch figure
+* :mod:`~fegran.figures.states` -- the diagram with every branch and the states found by deflation
 * :mod:`~fegran.figures.evolution` -- the time series of a run
 * :mod:`~fegran.figures.fields` -- the one density picture (``density_png``)
 """
 from fegran.figures.base import (crs_label, new_figure, marginal_curve_png, plot_wnl_curve, plot_bifurcation_curve)
 from fegran.figures.branch import (branch_png)
+from fegran.figures.states import (diagram_png)
 from fegran.figures.evolution import (snapshot_title, snapshot_panel, series_png)
 from fegran.figures.fields import (density_grid, render_field, density_figure, density_png, density_animation, movie_formats)
 
 __all__ = ["crs_label", "new_figure", "marginal_curve_png", "plot_wnl_curve",
-           "plot_bifurcation_curve", "branch_png", "snapshot_title", "snapshot_panel", "series_png",
+           "plot_bifurcation_curve", "branch_png", "diagram_png", "snapshot_title", "snapshot_panel", "series_png",
            "density_grid", "render_field", "density_figure", "density_png", "density_animation",
            "movie_formats"]

@@ -3,6 +3,7 @@
 * :mod:`~fegran.reproduce.cache` -- ``Context``, ``Stage`` and ``run_stages``: the staged, hashed cache
 * :mod:`~fegran.reproduce.stages` -- the paper's parameters, ``SETTINGS`` and the stages (``STAGES``)
 * :mod:`~fegran.reproduce.report` -- ``write_report``: the text of ``report.md``
+* :mod:`~fegran.reproduce.states` -- the stage ``states``: every steady state and the selection claim (issue 15)
 * :mod:`~fegran.reproduce.run` -- ``reproduce``: stages through the cache, then ``report.json`` and ``report.md``
 """
 from fegran.reproduce.cache import (Context, Stage, run_stages)
