@@ -41,7 +41,7 @@ class Stage:
     title: str = ""
 
     def digest(self, ctx: Context) -> str:
-        dep = {k: ctx.settings[k] for k in self.keys}
+        dep = {k: ctx.settings.get(k) for k in self.keys}      # a setting a mode lacks hashes as None
         dep["needs"] = {n: ctx.results.get(n, {}).get("_digest") for n in self.needs}
         return hashlib.sha256(json.dumps(dep, sort_keys=True).encode()).hexdigest()[:16]
 

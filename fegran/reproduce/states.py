@@ -56,6 +56,8 @@ def stage_states(ctx: Context) -> dict:
     from fegran.figures.states import diagram_png
     from fegran.steady.problem import SteadyProblem
 
+    if not ctx.settings.get("states"):
+        raise ValueError(f"setting 'states' missing in mode {ctx.mode!r} (see SETTINGS in fegran.reproduce.stages)")
     cfg: Dict[str, object] = dict(ctx.settings["states"])
     nx, ny_per = int(cfg["nx"]), float(cfg["ny_per"])
     g = get_crs("grossman")
