@@ -49,7 +49,9 @@ def register(subparsers) -> None:
                    help="growth rates of every state (default quasistatic)")
     p.add_argument("--solver", choices=["lu", "gmres-gamg", "gmres-hypre"], default="lu",
                    help="linear-solver preset of the bordered Newton system")
-    p.add_argument("--petsc-options", default="", metavar="STR", help="extra PETSc options")
+    p.add_argument("--petsc-options", default="", metavar="STR",
+                   help="extra PETSc options (prefix fegran_; a -fegran_snes_linesearch_type overrides the three "
+                        "line searches the deflated solve tries)")
     p.add_argument("--out", default=None, metavar="DIR", help="write states.json and every state's fields here")
     p.add_argument("--vtk", action=argparse.BooleanOptionalAction, default=True,
                    help="with --out, also write each state as VTK (default on)")

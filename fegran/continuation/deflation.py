@@ -122,10 +122,10 @@ class DeflatedSolver:
                  strategies: Optional[List[Dict[str, object]]] = None):
         self.problem = problem
         self.solvers: List[SteadySolver] = []
-        for k, strat in enumerate(strategies or STRATEGIES):
+        for strat in strategies or STRATEGIES:
             opts = dict(strat)
             opts.update(options or {})
-            sv = SteadySolver(problem, preset, opts, prefix=f"fegran_deflated{k}_")
+            sv = SteadySolver(problem, preset, opts)        # prefix fegran_: the user's options apply (and win)
             sv.snes.setLineSearchPreCheck(self._precheck)
             self.solvers.append(sv)
         self.n = problem.V.dofmap.index_map.size_local

@@ -1,7 +1,8 @@
 """The bifurcation diagram with every branch (:mod:`fegran.continuation.diagram`) and the states found by deflation.
 
 Takes computed data only (``Diagram.as_dict()`` and ``StatesResult`` dicts),
-writes one PNG.  Left: ``Y_c`` (cmass) against Delta; right: the lateral
+writes one PNG.  Left: ``Y_c`` (cmass) against Delta (the strip and the odd
+branches; even branches are mirror-symmetric, ``Y_c = 0``); right: the lateral
 amplitude ``A_m`` of each branch's own mode (``m`` of its pitchfork; the
 strip is 0), which separates the even branches (clusters at the walls vs
 in the middle) that ``Y_c = 0`` does not.  Stable parts solid, unstable
@@ -62,7 +63,8 @@ def diagram_png(diagram: dict, path: Union[str, Path], states: Sequence[dict] = 
         label = "strip" if m == 0 else f"m = {m}"
         if br["name"].endswith("-") and m % 2 == 0:
             label = None
-        _segments(ax, d, yc, st, color, label)
+        if m == 0 or m % 2:               # even branches have Yc = 0 (mirror-symmetric): right panel only
+            _segments(ax, d, yc, st, color, label)
         _segments(bx, d, am, st, color, label)
         if br["name"] in diagram.get("mirrored", {}):          # the untraced mirror image of an odd branch
             _segments(ax, d, [-v for v in yc], st, color, None)
