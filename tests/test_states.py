@@ -178,3 +178,16 @@ def test_reproduce_stage_states(tmp_path, monkeypatch):
         assert r["states"][0]["found_from"] == "strip" and r["states"][0]["n_unstable"] >= 2
     assert_png(res["png"], colours=[LINE_BLUE, (0.173, 0.627, 0.173)])      # m = 1 (C0) and m = 2 (C2)
     assert "Every steady state and the selection claim" in (tmp_path / "report.md").read_text()
+
+
+def test_cli_states_nothing_converges_exit3(tmp_path):
+    """One SNES iteration allowed: no state, exit 3, one JSON object with the history, nothing but the summary."""
+    out = tmp_path / "o"
+    r = subprocess.run([sys.executable, "-m", "fegran", "states", "--f", "0.030", "--delta", "1", "--nx", "8",
+                        "--ny", "8", "--j-max", "1", "--amplitudes", "0.1", "--petsc-options", "-fegran_snes_max_it 1",
+                        "--json", "--out", str(out)], capture_output=True, text=True)
+    assert r.returncode == 3, r.stderr
+    res = json.loads(r.stdout)
+    assert res["converged"] is False and res["states"] == [] and len(res["residual_history"]) == 3
+    assert all(math.isfinite(v) for v in res["residual_history"])
+    assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == ["states.json"]
