@@ -149,9 +149,10 @@ def test_cli_states_bad_input(tmp_path):
 @pytest.mark.mpi
 def test_cli_states_mpi_matches_serial(tmp_path):
     args = ["states", "--f", "0.030", "--delta", "2", "--nx", "12", "--ny", "12", "--json"]
-    ser = subprocess.run([sys.executable, "-m", "fegran", *args], capture_output=True, text=True, check=True)
+    ser = subprocess.run([sys.executable, "-m", "fegran", *args], capture_output=True, text=True)
     par = subprocess.run(["mpirun", "-n", "2", sys.executable, "-m", "fegran", *args], capture_output=True,
-                         text=True, check=True)
+                         text=True)
+    assert ser.returncode == 0 and par.returncode == 0, (ser.stderr[-2000:], par.stderr[-2000:])
     a, b = json.loads(ser.stdout), json.loads(par.stdout)
     assert b["ranks"] == 2 and a["n_states"] == b["n_states"]
     for s, t in zip(a["states"], b["states"]):
