@@ -51,3 +51,25 @@ def test_m2_branches_are_the_half_box_states(half_box_states):
         assert br.points[-1].n_unstable == 1
     a2 = sorted(b.points[-1].extra["A2"] for b in d.branches[1:])
     assert a2[0] < 0 < a2[1]
+
+
+def test_stability_change_locator_finds_the_pitchfork_on_the_strip():
+    """Regula falsi on the quasi-static eigenvalue where the strip's count of unstable modes changes (no fold)
+    against the zero of the psi-metric eigenvalue of mode 1 (Brent): two pencils, one singular point."""
+    from fegran.continuation.diagram import _Keeper, locate_stability_change
+    from fegran.continuation.driver import DeltaContinuation
+    from fegran.continuation.pitchforks import locate_pitchforks
+    from fegran.steady.problem import SteadyProblem
+
+    p = SteadyProblem(L, F, 0.6, nx=NX, ny=NY_HALF)
+    c = DeltaContinuation(p, max_delta_step=0.1)
+    keep = _Keeper(c, 1)
+    c.point_hooks.append(keep)
+    strip, _ = c.strip_branch(0.6, 1.1)
+    pts = strip.points
+    i = next(k for k in range(len(pts) - 1) if pts[k].n_unstable == 0 and pts[k + 1].n_unstable == 1)
+    ch = locate_stability_change(c, keep.states[id(pts[i])], keep.states[id(pts[i + 1])], 0,
+                                 pts[i].sigma[0], pts[i + 1].sigma[0], xtol=1e-7)
+    assert ch["kind"] == "real"
+    d_psi = locate_pitchforks(SteadyProblem(L, F, 0.5, nx=NX, ny=NY_HALF), 1.0)[0].delta
+    assert ch["delta"] == pytest.approx(d_psi, abs=1e-6)
