@@ -22,8 +22,10 @@ backtracking search on the undeflated ``||F||`` fights the deflation (measured:
 it stops at the first step), so a solve tries, from the same start, the
 line searches of :data:`STRATEGIES` in turn: full deflated steps
 (``basic``), PETSc's ``l2`` search and half steps.  Which one works depends
-on the start (measured at Delta = 3, 16x18: each of them finds states that
-the others miss).
+on the start (measured, 16 x 6 per unit, the strip deflated, starts
+strip + A mode 1 with A = 0.1, 0.3, 1, 3: at Delta = 2 full steps find the
+states; at Delta = 3 full steps converge from none of the four, ``l2`` from
+two and half steps from three, to different states).
 
 The norm.  ``u`` is the density ``n = 1/z`` (the cluster, ``z ~ 1``, and the
 gas, ``z ~ 100``, then weigh alike), in the lumped L2 norm of the reference
