@@ -353,7 +353,8 @@ class SteadyProblem:
         order (``dz = dpsi/F``).
         ``mode`` is ``Y(x)``; by default the lowest eigenmode of (F130)-(F150)
         from :mod:`fegran.strip.stability` (:func:`critical_mode_shape`).  The
-        start with ``-A`` is the mirror image (eta -> 1 - eta) of the start with ``A``.
+        start with ``-A`` is the mirror image (eta -> 1 - eta) of the start with ``A`` for odd j (for even j
+        the two starts differ: density at the walls or in the middle).
         """
         s = self.strip
         A = float(perturb)
