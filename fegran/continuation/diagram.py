@@ -91,12 +91,28 @@ def locate_stability_change(cont: DeltaContinuation, xa: State, xb: State, k: in
     side = 0
     evals = 0
     imag = 0.0
+    stopped = None
+    fd = fb
     while abs(b - a) > xtol and evals < max_evals:
         d = b - fb * (b - a) / (fb - fa)
         w = (d - xa.delta) / (xb.delta - xa.delta)
         guess = xa + w * (xb - xa)
         guess.z = np.maximum(guess.z, 1.0)
-        cont.solve_natural(d, guess)
+        try:
+            cont.solve_natural(d, guess)
+        except ConvergenceError as e:
+            # a real crossing is a singular point of the steady Jacobian: near it Newton from the
+            # interpolated (nearly converged) guess stagnates at the residual's round-off floor,
+            # which on PETSc 3.22 lies just above snes_atol (1.05e-10 against 1e-10).  A state
+            # whose residual stagnated within a decade of atol is as converged as the arithmetic
+            # allows (the solver left its last iterate in place); anything else ends the search
+            atol = cont.natural.snes.getTolerances()[1]
+            if not (e.history and min(e.history) < 10.0 * atol):
+                stopped = f"Newton at Delta = {d:.10g}: {e}"
+                log.info("stability change: %s; keeping the bracket [%g, %g]", stopped, min(a, b), max(a, b))
+                break
+            log.debug("stability change: Newton stagnated at |F| = %.3e (round-off) at Delta = %.10g",
+                      min(e.history), d)
         s = _crossing_sigma(cont, k)
         evals += 1
         fd, imag = s.real, s.imag
@@ -114,7 +130,8 @@ def locate_stability_change(cont: DeltaContinuation, xa: State, xb: State, k: in
             side = +1
     d = 0.5 * (a + b)
     return {"delta": float(d), "bracket": [float(min(a, b)), float(max(a, b))], "evaluations": evals,
-            "kind": "hopf" if abs(imag) > 1e-8 * max(1.0, abs(fd)) else "real", "eigenvalue_index": k}
+            "kind": "hopf" if abs(imag) > 1e-8 * max(1.0, abs(fd)) else "real", "eigenvalue_index": k,
+            "stopped": stopped}
 
 
 def bifurcation_diagram(problem, delta_start: float, delta_stop: float, m_max: Optional[int] = None,
