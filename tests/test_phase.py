@@ -149,3 +149,27 @@ def test_bad_input_exits_2_nothing_written(tmp_path, bad, name):
     assert r.returncode == 2, (bad, r.stderr)
     assert f"{name} must be" in r.stderr and r.stdout == ""
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
+def test_reproduce_stage_and_report(tmp_path):
+    """The ``phase`` stage on a tiny grid: the paper's point classified as the FE sigma and route (a)'s B say."""
+    from fegran.base.jsonutil import jsonable
+    from fegran.constitutive.relations import get_crs
+    from fegran.reproduce.cache import Context
+    from fegran.reproduce.phase import report_section, stage_phase
+    from fegran.strip.stability import sigma_min
+    from fegran.wnl.coefficients import wnl_coefficients
+
+    ctx = Context(out=tmp_path, mode="tiny", settings={"phase_nL": 2, "phase_nf": 8, "cells": 200, "curve_n": 8})
+    res = jsonable(stage_phase(ctx))
+    for name in ("grossman", "jr"):
+        crs = get_crs(name)
+        L = crs.convert_L(12500.0)
+        s = sigma_min(L, 0.0378, crs, method="fe", cells=400)
+        want = "stable" if s >= 0 else ("supercritical" if wnl_coefficients(L, 0.0378, crs, method="ivp").B > 0
+                                        else "subcritical")
+        assert res[name]["diagram"]["marked"]["paper"]["region"] == want
+        assert_png(res[name]["png"])
+    text = "\n".join(report_section(res))
+    assert "phase diagram" in text and text.count("| point (L, f) = (1.25e4, 0.0378)") == 2

@@ -10,7 +10,7 @@ import fegran.reproduce as rp
 def tiny(monkeypatch):
     monkeypatch.setitem(rp.SETTINGS, "tiny", {"curve_n": 8, "cells": 80, "nx": 16, "ny": 8, "evolve_nx": 8,
                                               "evolve_t_end": 10.0, "coarsen_nx": 6, "coarsen_t_end": 10.0,
-                                              "coarsen_snap": 0})
+                                              "coarsen_snap": 0, "phase_nL": 2, "phase_nf": 8})
     return "tiny"
 
 

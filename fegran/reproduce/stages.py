@@ -22,6 +22,7 @@ from typing import Dict, List
 import numpy as np
 
 from fegran.reproduce.cache import Context, Stage
+from fegran.reproduce.phase import stage_phase
 
 
 L_PAPER = 1.25e4
@@ -31,9 +32,11 @@ DELTA_C_PAPER = 1.28
 #: resolution and run-length settings; "quick" must finish in minutes on 2 cores
 SETTINGS: Dict[str, Dict[str, object]] = {
     "quick": {"curve_n": 24, "cells": 160, "nx": 32, "ny": 16, "evolve_nx": 24, "evolve_t_end": 5000.0,
-              "coarsen_nx": 12, "coarsen_t_end": 1e6, "coarsen_snap": 10},
+              "coarsen_nx": 12, "coarsen_t_end": 1e6, "coarsen_snap": 10,
+              "phase_nL": 4, "phase_nf": 10},
     "full": {"curve_n": 60, "cells": 400, "nx": 96, "ny": 64, "evolve_nx": 32, "evolve_t_end": 20000.0,
-             "coarsen_nx": 24, "coarsen_t_end": 1e6, "coarsen_snap": 10},
+             "coarsen_nx": 24, "coarsen_t_end": 1e6, "coarsen_snap": 10,
+             "phase_nL": 30, "phase_nf": 24},
 }
 
 
@@ -337,6 +340,8 @@ STAGES: List[Stage] = [
     Stage("fig3", stage_fig3, [], needs=["steady", "wnl", "evolve"], title="Fig. 3: Yc(Delta), MT420 and the 2D branch"),
     Stage("coarsening", stage_coarsening, ["coarsen_nx", "coarsen_t_end", "coarsen_snap"], needs=["marginal", "wnl"],
           title="Fig. 4: coarsening at Delta = 5"),
+    Stage("phase", stage_phase, ["phase_nL", "phase_nf"], needs=["marginal", "wnl"],
+          title="The (L, f) phase diagram (issue 11 section 4)"),
 ]
 
 
