@@ -33,7 +33,7 @@ DELTA_C_PAPER = 1.28
 SETTINGS: Dict[str, Dict[str, object]] = {
     "quick": {"curve_n": 24, "cells": 160, "nx": 32, "ny": 16, "evolve_nx": 24, "evolve_t_end": 5000.0,
               "coarsen_nx": 12, "coarsen_t_end": 1e6, "coarsen_snap": 10,
-              "phase_nL": 4, "phase_nf": 10},
+              "phase_nL": 3, "phase_nf": 8},
     "full": {"curve_n": 60, "cells": 400, "nx": 96, "ny": 64, "evolve_nx": 32, "evolve_t_end": 20000.0,
              "coarsen_nx": 24, "coarsen_t_end": 1e6, "coarsen_snap": 10,
              "phase_nL": 30, "phase_nf": 24},
