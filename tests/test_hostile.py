@@ -80,6 +80,7 @@ OUT_CASES = [
     ("continue", ["--f", "0.03", "--delta-start", "0.7", "--delta-stop", "0.8", "--nx", "8", "--ny", "4"], "--out"),
     ("stability-curve", ["--n", "3", "--cells", "40"], "--out"),
     ("wnl-curve", ["--n", "3"], "--out"),
+    ("phase-diagram", ["--L-min", "100", "--L-max", "1000", "--nL", "2"], "--out"),
     ("reproduce", ["--quick", "--only", "wnl"], "--out"),
     ("mesh", [], "-o"),
 ]

@@ -173,3 +173,13 @@ def test_reproduce_stage_and_report(tmp_path):
         assert_png(res[name]["png"])
     text = "\n".join(report_section(res))
     assert "phase diagram" in text and text.count("| point (L, f) = (1.25e4, 0.0378)") == 2
+
+
+def test_figure_module_chooses_no_backend():
+    code = ("import sys, matplotlib\n"
+            "b0 = dict.__getitem__(matplotlib.rcParams, 'backend')\n"
+            "import fegran.figures.phase\n"
+            "assert dict.__getitem__(matplotlib.rcParams, 'backend') is b0, 'backend changed'\n"
+            "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
