@@ -3,8 +3,9 @@ r"""The (L, f) phase diagram (:mod:`fegran.wnl.phase`): serial wall time, and 1 
 In one invocation, each rank count in its own process (``ranks.run_worker``):
 
 1. the **anchor**: ``n_anchor`` independent :func:`fegran.strip.shooting.shoot`
-   calls (one strip state at ``f = f_max/2`` per L of a log grid), dealt over
-   the ranks exactly as the diagram deals its points.  Embarrassingly parallel
+   calls (one strip state at ``f = f_max/2`` per L of a log grid), taken by
+   the ranks exactly as the diagram's points are (largest L first, the next
+   free rank takes the next one).  Embarrassingly parallel
    with no gather worth the name: its speed-up is what the machine gives
    (on a shared machine it is below 2 because the other processes take cores);
 2. the **diagram** ``compute_diagram(PhaseSettings(nL, nf))`` without a cache
@@ -32,15 +33,18 @@ def anchor(n: int, comm) -> dict:
 
     from fegran.constitutive.relations import get_crs
     from fegran.strip.shooting import f_max, shoot
-    from fegran.wnl.phase import _share
+    from fegran.wnl.phase import _Counter
 
     crs = get_crs("grossman")
     Ls = np.geomspace(1e2, 1e6, n)
     comm.barrier()
     t0 = time.perf_counter()
-    for i in _share(n, comm.size)[comm.rank]:
-        shoot(Ls[i], 0.5 * f_max(Ls[i], crs), crs)
-    comm.gather(None, root=0)
+    counter = _Counter(comm)                 # the diagram's scheduling: the next free rank takes the next call
+    i = counter.next()
+    while i < n:
+        shoot(Ls[n - 1 - i], 0.5 * f_max(Ls[n - 1 - i], crs), crs)
+        i = counter.next()
+    counter.free()
     return {"run": "anchor", "n": n, "seconds": time.perf_counter() - t0}
 
 

@@ -26,7 +26,7 @@ Chebyshev strip Newton fails close to ``f_max`` at ``L >= 1e5``), ``B`` and the
 ``"ivp"`` is the independent check in ``tests/test_phase.py``).
 
 Parallel and resumable (:func:`compute_diagram`): the points (one per ``L``)
-are split over the ranks of a communicator, each rank computes its share
+are taken by the ranks of a communicator as they become free, each rank computes its share
 serially (only ``COMM_SELF`` solvers), writes one JSON record per point as
 soon as it is done (``OUT/cache/phase/<key>.json``, atomic, ``key`` a hash of
 every setting the record depends on), and rank 0 gathers.  A rerun reuses the
@@ -161,14 +161,43 @@ def region(rec: dict, f: float) -> str:
     return "subcritical"
 
 
-def _share(n: int, size: int) -> List[List[int]]:
-    """Indices ``0..n-1`` (ordered by expected cost) dealt to ``size`` ranks in a snake (0,1,1,0,0,1,...),
-    so neighbours of similar cost go to different ranks and the totals stay balanced."""
-    out: List[List[int]] = [[] for _ in range(size)]
-    for i in range(n):
-        b, p = divmod(i, size)
-        out[p if b % 2 == 0 else size - 1 - p].append(i)
-    return out
+class _Counter:
+    """A shared counter of work items: ``next()`` returns ``0, 1, 2, ...`` across all ranks, each value once.
+
+    Dynamic load balancing (the cost of a point varies ~25x over the L range): every rank takes the next
+    point when it is free.  An atomic ``Fetch_and_op`` on a one-integer RMA window on rank 0 (passive
+    target: rank 0 need not be in an MPI call, it computes points too); serial: a plain count.
+    """
+
+    def __init__(self, comm):
+        self.comm, self.i, self.win = comm, 0, None
+        if comm.size > 1:
+            from mpi4py import MPI
+
+            self.win = MPI.Win.Allocate(8 if comm.rank == 0 else 0, 8, comm=comm)
+            if comm.rank == 0:
+                self.win.Lock(0, MPI.LOCK_EXCLUSIVE)
+                self.win.Put(np.zeros(1, dtype="i8"), 0)
+                self.win.Unlock(0)
+            comm.Barrier()
+
+    def next(self) -> int:
+        if self.win is None:
+            self.i += 1
+            return self.i - 1
+        from mpi4py import MPI
+
+        one, got = np.ones(1, dtype="i8"), np.zeros(1, dtype="i8")
+        self.win.Lock(0, MPI.LOCK_SHARED)
+        self.win.Fetch_and_op(one, got, 0, 0, MPI.SUM)
+        self.win.Unlock(0)
+        return int(got[0])
+
+    def free(self) -> None:
+        if self.win is not None:
+            self.comm.Barrier()         # nobody still reads the counter
+            self.win.Free()
+            self.win = None
 
 
 def _read(path: Path, key: str) -> Optional[dict]:
@@ -201,8 +230,8 @@ def compute_diagram(s: PhaseSettings, cache_dir: Optional[Path] = None, comm=Non
     """The diagram of ``s``; the points split over ``comm`` (default ``MPI.COMM_WORLD``); rank 0 returns it.
 
     ``cache_dir``: one record per point, reused when its key matches (resume).
-    The other ranks return ``None``.  Points are ordered by ``L`` (the cost
-    grows mildly with ``L``) and dealt by :func:`_share`.
+    The other ranks return ``None``.  The points are taken largest ``L`` first
+    (the cost grows with ``L``) by whichever rank is free (:class:`_Counter`).
     """
     from mpi4py import MPI
 
@@ -223,16 +252,24 @@ def compute_diagram(s: PhaseSettings, cache_dir: Optional[Path] = None, comm=Non
     n_cached = len(Ls) - len(pending)
     if n_cached:
         log.info("phase diagram: %d of %d points from the cache %s", n_cached, len(Ls), cache_dir)
-    mine = [pending[j] for j in _share(len(pending), comm.size)[comm.rank]]
+    # the most expensive points (largest L) first, each taken by the next free rank (longest-first
+    # dynamic scheduling); every point is computed on COMM_SELF, so the result does not depend on who
+    pending.sort(key=lambda i: -Ls[i])
+    counter = _Counter(comm)
     done = {}
-    for n, i in enumerate(mine):
+    while True:
+        j = counter.next()
+        if j >= len(pending):
+            break
+        i = pending[j]
         r = phase_point(Ls[i], s)
         r["key"] = keys[i]
         if cache_dir is not None:
             write_json_atomic(Path(cache_dir) / f"{keys[i]}.json", r)
         done[i] = r
-        log.info("phase diagram (%s): L = %.4g done in %.1f s (rank %d: %d/%d, %.0f s)", s.crs, Ls[i],
-                 r["seconds"], comm.rank, n + 1, len(mine), time.perf_counter() - t0)
+        log.info("phase diagram (%s): L = %.4g done in %.1f s (rank %d; %d of %d points taken, %.0f s)", s.crs,
+                 Ls[i], r["seconds"], comm.rank, min(j + 1, len(pending)), len(pending), time.perf_counter() - t0)
+    counter.free()
     gathered = comm.gather(done, root=0)
     if comm.rank != 0:
         return None
