@@ -81,6 +81,7 @@ OUT_CASES = [
     ("stability-curve", ["--n", "3", "--cells", "40"], "--out"),
     ("wnl-curve", ["--n", "3"], "--out"),
     ("dispersion", ["--f", "0.03", "--cells", "20"], "--out"),
+    ("phase-diagram", ["--L-min", "100", "--L-max", "1000", "--nL", "2"], "--out"),
     ("reproduce", ["--quick", "--only", "wnl"], "--out"),
     ("mesh", [], "-o"),
 ]

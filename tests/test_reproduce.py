@@ -11,7 +11,7 @@ def tiny(monkeypatch):
     # the quick settings of every stage (so that each stage's cache digest is defined), made tiny
     monkeypatch.setitem(rp.SETTINGS, "tiny", dict(rp.SETTINGS["quick"], **{
         "curve_n": 8, "cells": 80, "nx": 16, "ny": 8, "evolve_nx": 8, "evolve_t_end": 10.0, "coarsen_nx": 6,
-        "coarsen_t_end": 10.0, "coarsen_snap": 0}))
+        "coarsen_t_end": 10.0, "coarsen_snap": 0, "phase_nL": 2, "phase_nf": 8}))
     return "tiny"
 
 

@@ -9,6 +9,7 @@ from typing import List
 from fegran.base.jsonutil import write_text_atomic
 from fegran.reproduce.cache import Context
 from fegran.reproduce.dynamics import report_lines as dynamics_report_lines
+from fegran.reproduce.phase import report_section as phase_report_section
 from fegran.reproduce.stages import DELTA_C_PAPER, F_PAPER, L_PAPER, STAGES
 from fegran.reproduce.states import report_section as states_report_section
 
@@ -105,6 +106,7 @@ def write_report(ctx: Context) -> Path:
                   "is not yet steady is marked).", ""]
     lines += dynamics_report_lines(r)
     lines += states_report_section(r.get("states") or {})
+    lines += phase_report_section(r.get("phase"))
     lines += ["", "## The known fidelity gap", "",
               "With the Grossman constitutive relations as reconstructed in `docs/model.md`, the strip state at the "
               "paper's showcase point is linearly stable (f = 0.0378 lies above the upper end f2 of the "

@@ -23,6 +23,7 @@ import numpy as np
 
 from fegran.reproduce.cache import Context, Stage
 from fegran.reproduce.states import stage_states
+from fegran.reproduce.phase import stage_phase
 
 
 L_PAPER = 1.25e4
@@ -34,12 +35,14 @@ SETTINGS: Dict[str, Dict[str, object]] = {
     "quick": {"curve_n": 24, "cells": 160, "nx": 32, "ny": 16, "evolve_nx": 24, "evolve_t_end": 5000.0,
               "coarsen_nx": 12, "coarsen_t_end": 1e6, "coarsen_snap": 10,
               "states": {"diagram_nx": 12, "diagram_ny": 12, "diagram_delta": 2.0, "nx": 12, "ny_per": 4.0,
-                         "deltas": [2.0], "jr_deltas": [], "refined": None, "refined_delta": None}},
+                         "deltas": [2.0], "jr_deltas": [], "refined": None, "refined_delta": None},
+              "phase_nL": 3, "phase_nf": 8},
     "full": {"curve_n": 60, "cells": 400, "nx": 96, "ny": 64, "evolve_nx": 32, "evolve_t_end": 20000.0,
              "coarsen_nx": 24, "coarsen_t_end": 1e6, "coarsen_snap": 10,
              "states": {"diagram_nx": 16, "diagram_ny": 18, "diagram_delta": 3.0, "nx": 16, "ny_per": 6.0,
                         "deltas": [2.0, 3.0, 5.0], "jr_deltas": [2.0, 3.0], "refined": [24, 9.0],
-                        "refined_delta": 3.0}},
+                        "refined_delta": 3.0},
+             "phase_nL": 30, "phase_nf": 24},
 }
 
 
@@ -344,6 +347,8 @@ STAGES: List[Stage] = [
     Stage("coarsening", stage_coarsening, ["coarsen_nx", "coarsen_t_end", "coarsen_snap"], needs=["marginal", "wnl"],
           title="Fig. 4: coarsening at Delta = 5"),
     Stage("states", stage_states, ["states"], title="Every steady state, all branches, the selection claim"),
+    Stage("phase", stage_phase, ["phase_nL", "phase_nf"], needs=["marginal", "wnl"],
+          title="The (L, f) phase diagram (issue 11 section 4)"),
 ]
 
 # issue 11, sections 1 and 3: the dispersion relation and critical slowing down (own module)
