@@ -19,7 +19,7 @@ _clean = jsonable   # the name the topic modules use
 
 # Topic modules; each defines ``register(subparsers)``.
 _TOPICS = ["fegran.cli.strip", "fegran.cli.steady", "fegran.cli.continue_", "fegran.cli.wnl", "fegran.cli.evolve",
-           "fegran.cli.mesh",
+           "fegran.cli.mesh", "fegran.cli.selection",
            "fegran.cli.reproduce"]
 
 log = logging.getLogger("fegran")

@@ -131,7 +131,7 @@ def run_command(func: Callable, args, prog: str) -> int:
     return total
 
 
-def check_parsed(args, prog: str, lists=("only",)) -> None:
+def check_parsed(args, prog: str, lists=("only", "deltas")) -> None:
     """argparse turns a value ``--`` (``--a=--``) into an empty list: refuse it like any bad value (exit 2)."""
     for k, v in vars(args).items():
         if isinstance(v, list) and k not in lists:

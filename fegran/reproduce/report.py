@@ -8,6 +8,7 @@ from typing import List
 
 from fegran.base.jsonutil import write_text_atomic
 from fegran.reproduce.cache import Context
+from fegran.reproduce.selection import report_lines as selection_report_lines
 from fegran.reproduce.stages import DELTA_C_PAPER, F_PAPER, L_PAPER, STAGES
 
 
@@ -101,6 +102,7 @@ def write_report(ctx: Context) -> Path:
         lines += ["", "Yc is the paper's eq. (cmass) with y from the box middle; mirror states have opposite signs. "
                   "Near threshold each discretisation's own Delta_c decides (exponential slowdown: a run that "
                   "is not yet steady is marked).", ""]
+    lines += selection_report_lines(r.get("selection"))
     lines += ["", "## The known fidelity gap", "",
               "With the Grossman constitutive relations as reconstructed in `docs/model.md`, the strip state at the "
               "paper's showcase point is linearly stable (f = 0.0378 lies above the upper end f2 of the "

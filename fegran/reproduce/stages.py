@@ -22,6 +22,7 @@ from typing import Dict, List
 import numpy as np
 
 from fegran.reproduce.cache import Context, Stage
+from fegran.reproduce.selection import stage_selection
 
 
 L_PAPER = 1.25e4
@@ -31,9 +32,13 @@ DELTA_C_PAPER = 1.28
 #: resolution and run-length settings; "quick" must finish in minutes on 2 cores
 SETTINGS: Dict[str, Dict[str, object]] = {
     "quick": {"curve_n": 24, "cells": 160, "nx": 32, "ny": 16, "evolve_nx": 24, "evolve_t_end": 5000.0,
-              "coarsen_nx": 12, "coarsen_t_end": 1e6, "coarsen_snap": 10},
+              "coarsen_nx": 12, "coarsen_t_end": 1e6, "coarsen_snap": 10,
+              "select": {"deltas": [3.0, 5.0], "seeds": 2, "nx": 12}},
     "full": {"curve_n": 60, "cells": 400, "nx": 96, "ny": 64, "evolve_nx": 32, "evolve_t_end": 20000.0,
-             "coarsen_nx": 24, "coarsen_t_end": 1e6, "coarsen_snap": 10},
+             "coarsen_nx": 24, "coarsen_t_end": 1e6, "coarsen_snap": 10,
+             "select": {"deltas": [3.0, 5.0, 8.0], "seeds": 6, "nx": 12, "refine_delta": 3.0, "refine_seeds": 3,
+                        "refine_nx": 24, "jr_delta": 5.0,
+                        "variants": {"var_noise": {"deltas": [5.0], "params": {"noise": 0.05}}}}},
 }
 
 
@@ -337,6 +342,7 @@ STAGES: List[Stage] = [
     Stage("fig3", stage_fig3, [], needs=["steady", "wnl", "evolve"], title="Fig. 3: Yc(Delta), MT420 and the 2D branch"),
     Stage("coarsening", stage_coarsening, ["coarsen_nx", "coarsen_t_end", "coarsen_snap"], needs=["marginal", "wnl"],
           title="Fig. 4: coarsening at Delta = 5"),
+    Stage("selection", stage_selection, ["select", "cells"], title="Cluster selection over (Delta, seed) (issue 11)"),
 ]
 
 
