@@ -141,10 +141,11 @@ import dolfinx.mesh
 
 from fegran.base import dolfinx_compat as compat
 from fegran.base.clusters import PROMINENCE, count_clusters
-from fegran.base.mesh import DRIVING_WALL, driving_wall_tags, graded_box
+from fegran.base.mesh import driving_wall_tags, graded_box
 from fegran.base.petsc_options import Options
 from fegran.strip.shooting import StripState, shoot
 from fegran.evolve.config import EvolveConfig
+from fegran.evolve.forms import FrictionForms, with_grad
 
 log = logging.getLogger("fegran.evolve")
 
@@ -267,51 +268,18 @@ class Evolution:
         if isinstance(nt, np.ndarray):
             s = np.maximum(nt - self.cfg.nt_jam, 0.0) / (1.0 - nt)
             return self.P_strip * s * s
-        s = ufl.max_value(nt - self.nt_jam, 0.0) / (1.0 - nt)
-        return self.P_jam * s * s
+        return self.forms.jamming_pressure(nt)
 
     def _fields(self, u):
-        """Derived UFL fields of ``u = (nt, pi, q)``: dict with p, z, T, E and the CR functions."""
-        nt, pi, q = ufl.split(u)
-        p = ufl.exp(pi)
-        zv = ufl.variable(1.0 / nt)
-        t, F, Q, H = self.crs.ufl(zv)
-        t_z = ufl.diff(t, zv)                      # exact t'(z) from the CR set's formula
-        grad_p = p * ufl.grad(pi)
-        grad_z = -ufl.grad(nt) / nt**2
-        # q is the P1 interpolant of the jamming pressure (see _build_forms), so its
-        # gradient feels a node approaching close packing; a quadrature-point p_j would not
-        # thermal floor of a jammed core: the loss p^{3/2} Q becomes (p^{3/2} - chi p_f^{3/2}) Q,
-        # chi = q/(p + q) the contact share of the pressure (0 wherever nt <= nt_jam); the
-        # source chi p_f^{3/2} Q stays finite as p -> 0, so p returns to p_f from below
-        chi = q / (p + q)
-        loss = (p ** 1.5 - chi * self.p_floor ** 1.5) * Q
-        return dict(nt=nt, p=p, z=zv, t=t, F=F, Q=Q, H=H, t_z=t_z, grad_p=grad_p, grad_z=grad_z,
-                    T=p * t, E=p * t / zv, q=q, grad_ptot=grad_p + ufl.grad(q), loss=loss)
-
-    def _operators(self, u, phi, w):
-        """``G_n(u; phi) + G_E(u; w)`` of the module docstring."""
-        c = self._fields(u)
-        D, L = self.D, self.Lc
-        p, z = c["p"], c["z"]
-        J = ufl.sqrt(p) * (c["F"] * c["t"] / c["t_z"]) * c["grad_p"] + p ** 1.5 * c["F"] * c["grad_z"]
-        gpt = c["grad_ptot"]          # v = -D grad(p + q)/nt
-        Gn = D * ufl.inner(gpt, ufl.grad(phi)) * self.dx
-        # the source terms (pressure work v.grad p and the loss) are lumped (vertex rule):
-        # each node's energy balance then sees its own p, not that of a neighbour -- at the
-        # edge of a jammed core p drops by 1e3 across one cell, and a quadrature-point
-        # p^{3/2} or grad-p work from the gas side would swamp the core node's tiny E
-        GE = ufl.inner(D * (c["T"] + z * p) * gpt + J, ufl.grad(w)) * self.dx \
-            + (D * z * ufl.inner(gpt, c["grad_p"]) + L * c["loss"]) * w * self.dxL \
-            - ufl.sqrt(p) * c["H"] * w * self.ds(DRIVING_WALL)
-        return Gn + GE
+        """Derived UFL fields of ``u = (nt, pi, q)`` (:meth:`fegran.evolve.forms.FrictionForms.fields`)."""
+        return self.forms.fields(with_grad(u))
 
     def _build_forms(self):
         cfg, msh = self.cfg, self.msh
         md = {"quadrature_degree": cfg.quad_degree}
         self.dx = ufl.Measure("dx", domain=msh, metadata=md)
         # vertex rule: mass lumping of the time derivatives (exact for the P1 mass)
-        self.dxL = ufl.Measure("dx", domain=msh, metadata={"quadrature_rule": "vertex", "quadrature_degree": 1})
+        self.dxL = compat.vertex_measure(msh)
         self.ds = ufl.Measure("ds", domain=msh, subdomain_data=driving_wall_tags(msh), metadata=md)
 
         sc = PETSc.ScalarType
@@ -323,15 +291,19 @@ class Evolution:
         self.P_jam = dolfinx.fem.Constant(msh, sc(self.P_strip))
         self.p_floor = dolfinx.fem.Constant(msh, sc(cfg.p_floor * self.P_strip))
 
+        # the weak form is written once (fegran.evolve.forms), for the 2D gradient here
+        self.forms = FrictionForms(self.crs, D=self.D, L=self.Lc, nt_jam=self.nt_jam, P_jam=self.P_jam,
+                                   p_floor=self.p_floor)
+        fm = self.forms
+        tests = with_grad(ufl.TestFunctions(self.W))
         phi, w, r = ufl.TestFunctions(self.W)
+        u1, u0 = with_grad(self.u), with_grad(self.u_n)
         nt1, _, q1 = ufl.split(self.u)
-        nt0, _, _ = ufl.split(self.u_n)
         E1 = self._fields(self.u)["E"]
-        E0 = self._fields(self.u_n)["E"]
         # vertex rule: q_i = p_j(nt_i) at every node (an algebraic equation, no time derivative)
-        R = ((nt1 - nt0) * phi + (E1 - E0) * w + (q1 - self.jamming_pressure(nt1)) * r) * self.dxL \
-            + self.dt * (self.th * self._operators(self.u, phi, w)
-                         + (1.0 - self.th) * self._operators(self.u_n, phi, w))
+        R = (fm.storage(u1, tests) - fm.storage(u0, tests) + fm.algebraic(u1, tests)) * self.dxL \
+            + self.dt * (self.th * fm.operators(u1, tests, self.dx, self.dxL, self.ds)
+                         + (1.0 - self.th) * fm.operators(u0, tests, self.dx, self.dxL, self.ds))
         self.R_form = dolfinx.fem.form(R)
         # size of the lumped terms of R, for the round-off floor of the residual (step())
         self._scale_form = dolfinx.fem.form((abs(nt1) * phi + abs(E1) * w + abs(q1) * r) * self.dxL)
@@ -490,6 +462,8 @@ class Evolution:
             n, peaks = count_clusters(rho, prominence)
             out["n_clusters"] = n
             out["cluster_y"] = [float(self.y_lines[i]) for i in peaks]
+            if self.cfg.init_mode is not None:
+                out["mode_amplitude"] = self.mode_amplitude(self.cfg.init_mode, allnt)
         out = self.comm.bcast(out, root=0)
         return out
 
@@ -519,6 +493,8 @@ class Evolution:
         plus the noise.
         """
         cfg = self.cfg
+        if cfg.init_mode is not None:
+            return self._set_mode_state()
         xi = noise_field(cfg.delta, cfg.seed)
         strip = self.strip
 
@@ -537,6 +513,49 @@ class Evolution:
         a[self.map_q] = self.jamming_pressure(a[self.map_n])
         self.u.x.scatter_forward()
         self.u_n.x.array[:] = self.u.x.array
+
+    def _set_mode_state(self) -> None:
+        """The discrete strip of this x-mesh plus ``a cos(m pi y/Delta)`` times its leading eigenvector.
+
+        Both come from :class:`fegran.evolve.dispersion.Dispersion` on the run's own x-mesh
+        (``nx``, ``beta``, P1, the same lumping), so the run starts on one eigenmode of its own
+        linearisation: no transient of the other x-modes, a clean exponential from t = 0.  The
+        mode is scaled so that ``max |dnt/nt| = init_amplitude``; ``nt`` and ``log p`` are
+        perturbed, ``q`` follows ``nt``.  No noise is added.
+        """
+        from fegran.evolve.dispersion import Dispersion
+
+        cfg = self.cfg
+        k = cfg.init_mode * math.pi / cfg.delta
+        disp = Dispersion(cfg.L, cfg.f, cfg.crs, D=cfg.D, cells=cfg.nx, beta=cfg.beta, nt_jam=cfg.nt_jam,
+                          p_floor=cfg.p_floor, quad_degree=cfg.quad_degree)
+        nd = disp.nodal(k)
+        #: the dispersion relation's rate of the started mode, on this x-mesh
+        self.mode_sigma = nd["sigma"]
+        a = self.u.x.array
+        for name, mp in (("nt", self.map_n), ("pi", self.map_p)):
+            V, _ = self.W.sub(0 if name == "nt" else 1).collapse()
+            c = V.tabulate_dof_coordinates()
+            cy = np.cos(k * c[:, 1])
+            a[mp] = np.interp(c[:, 0], nd["x"], nd["base"][name]) \
+                + cfg.init_amplitude * np.interp(c[:, 0], nd["x"], nd["mode"][name]) * cy
+        a[self.map_q] = self.jamming_pressure(a[self.map_n])
+        self.u.x.scatter_forward()
+        self.u_n.x.array[:] = self.u.x.array
+
+    def mode_amplitude(self, m: int, all_nt: Optional[np.ndarray] = None) -> Optional[float]:
+        """``A_m = (2/Delta) ∫ rho(y) cos(m pi y/Delta) dy``, ``rho = ∫ nt dx`` (rank 0; trapezoid in y).
+
+        On the uniform y-lines the trapezoid sum of ``cos(m pi y/Delta)`` vanishes exactly, so the
+        y-independent strip contributes nothing: ``A_m`` is the projection of ``nt - strip``.
+        """
+        all_nt = self._gather_owned(self.nt_owned()) if all_nt is None else all_nt
+        if self.comm.rank != 0:
+            return None
+        rho = self.lateral_profile(all_nt)
+        g = rho * np.cos(m * math.pi * self.y_lines / self.cfg.delta)
+        h = self.cfg.delta / self.cfg.ny
+        return float(2.0 / self.cfg.delta * h * (np.sum(g) - 0.5 * (g[0] + g[-1])))
 
     # -- stepping ------------------------------------------------------------
     def step(self, dt: float) -> StepResult:
