@@ -140,3 +140,26 @@ def test_nucleated_count_does_not_change_with_the_mesh(tmp_path):
         st = SelectionStudy(L=L, f=0.030, deltas=[3.0], seeds=[0, 1, 2], crs=CRS, nx=nx, dt_max=1e4)
         counts[nx] = [r["n_nucleated"] for r in st.run(tmp_path / f"nx{nx}")["runs"]]
     assert counts[12] == counts[24]
+
+
+def test_reproduce_stage_reports_its_runs(tmp_path, monkeypatch):
+    """The reproduce stage on a tiny study: the report row holds the counts of the runs and the prediction
+    of the dispersion relation (its fastest mode is the maximum of sigma over the admissible m)."""
+    import fegran.reproduce as rp
+    from pngcheck import assert_png
+
+    monkeypatch.setitem(rp.SETTINGS, "tiny", dict(rp.SETTINGS["quick"], cells=80, select={
+        "deltas": [3.0], "seeds": 2, "nx": 4, "t_end": 1.5e4, "disp_cells": 12}))
+    res = rp.reproduce(tmp_path, mode="tiny", only=["selection"])["stages"]["selection"]
+    main = res["main"]
+    counts = [r["n_nucleated"] for r in main["runs"]]
+    p = main["predictions"][0]
+    from fegran.evolve.dispersion import Dispersion
+    disp = Dispersion(main["L"], main["f"], get_crs("grossman"), cells=12)
+    rates = {m: disp.sigma(m * np.pi / 3.0).real for m in range(1, 8)}
+    assert p["m_fastest"] == max(rates, key=rates.get)
+    assert p["delta_over_delta_c"] == pytest.approx(3.0 / main["delta_c"])
+    row = next(line for line in (tmp_path / "report.md").read_text().splitlines()
+               if line.startswith("| grossman, f = 0.03, nx = 4"))
+    assert f"| 3 | 2 | {', '.join(map(str, counts))} |" in row and f"m = {p['m_fastest']} " in row
+    assert_png(res["png"], colours=[(0.0, 0.0, 0.0)])

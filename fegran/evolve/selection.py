@@ -168,7 +168,7 @@ class SelectionStudy:
 
     def key(self) -> dict:
         """What a cached run must match (everything that defines its result)."""
-        return {"t_end": self.t_end, "steady_tol": self.steady_tol}
+        return {"t_cap": self.t_end, "steady_tol": self.steady_tol}
 
     def check_cache(self, out: PathLike) -> None:
         """Refuse (ParameterError, before any run) an ``out`` holding finished runs with other parameters."""
@@ -257,19 +257,25 @@ def summarise(runs: List[dict]) -> dict:
 
 
 def predictions(study: SelectionStudy, delta_c: float, cells: Optional[int] = None) -> List[dict]:
-    """Per Delta: the fastest admissible mode ``m pi/Delta`` of the dispersion relation, the count it
-    predicts (:func:`clusters_of_mode`, both signs) and the paper's ``Delta/Delta_c``."""
+    """Per Delta: the fastest admissible mode ``m pi/Delta`` of the dispersion relation
+    (:class:`fegran.evolve.dispersion.Dispersion` at the study's ``L, f, crs, D``; ``cells`` of its 1D
+    mesh, default the class's), the count it predicts (:func:`clusters_of_mode`, both signs), the
+    runner-up mode (how close the competition is) and the paper's ``Delta/Delta_c``."""
     from fegran.evolve.dispersion import Dispersion
 
     kw = {} if cells is None else {"cells": int(cells)}
     disp = Dispersion(study.L, study.f, study.crs, D=study.D, **kw)
     out = []
     for d in study.deltas:
-        fm = disp.modes(float(d))["fastest_mode"]
+        rows = sorted(disp.modes(float(d))["modes"], key=lambda r: -r["sigma"])
+        fm, second = rows[0], (rows[1] if len(rows) > 1 else None)
         m = int(fm["m"])
-        out.append({"delta": float(d), "m_fastest": m, "k_fastest": float(fm["k"]),
-                    "sigma_fastest": float(np.real(fm["sigma"])), "clusters_of_mode": list(clusters_of_mode(m)),
-                    "delta_over_delta_c": float(d) / delta_c})
+        out.append({"delta": float(d), "m_fastest": m, "k_fastest": float(fm["k"]), "sigma_fastest": float(fm["sigma"]),
+                    "clusters_of_mode": list(clusters_of_mode(m)),
+                    "m_second": None if second is None else int(second["m"]),
+                    "sigma_second": None if second is None else float(second["sigma"]),
+                    "clusters_of_second": None if second is None else list(clusters_of_mode(int(second["m"]))),
+                    "delta_over_delta_c": float(d) / delta_c, "cells": disp.cells})
     return out
 
 

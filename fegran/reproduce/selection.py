@@ -39,7 +39,8 @@ def studies(settings: dict) -> List[tuple]:
     for key, crs_name, f, deltas, seeds, nx, kw in todo:
         crs = get_crs(crs_name)
         study = SelectionStudy(L=crs.convert_L(L_PAPER), f=f, deltas=[float(d) for d in deltas],
-                               seeds=list(range(int(seeds))), crs=crs, nx=int(nx), dt_max=1e4, **kw)
+                               seeds=list(range(int(seeds))), crs=crs, nx=int(nx), dt_max=1e4,
+                               t_end=float(s.get("t_end", 1e6)), **kw)
         extra = "".join(f"_{k}{v:g}" for k, v in sorted(kw.items()))
         tag = f"{crs_name}_f{f:g}_nx{nx}{extra}".replace(".", "p")
         label = f"{crs_name}, f = {f:g}, nx = {nx}" + "".join(f", {k} = {v:g}" for k, v in sorted(kw.items()))
@@ -48,6 +49,7 @@ def studies(settings: dict) -> List[tuple]:
 
 
 def _run_study(ctx: Context, label: str, study, tag: str) -> dict:
+    """One study's runs (cached by the driver), its Delta_c and the dispersion relation's fastest modes."""
     from fegran.evolve.selection import predictions
     from fegran.strip.stability import solve_stability
 
@@ -57,7 +59,7 @@ def _run_study(ctx: Context, label: str, study, tag: str) -> dict:
     res.update({"delta_c": st.delta_c, "delta_c_method": f"fegran.strip.stability, P2 FE on {cells} cells",
                 "tag": tag, "label": label})
     try:
-        res["predictions"] = predictions(study, st.delta_c)
+        res["predictions"] = predictions(study, st.delta_c, cells=ctx.settings["select"].get("disp_cells"))
     except ImportError as e:         # the dispersion relation (issue 11, section 1) is not in this tree
         res["predictions"] = None
         res["predictions_missing"] = f"fegran.evolve.dispersion not available ({e})"
@@ -85,6 +87,15 @@ def stage_selection(ctx: Context) -> dict:
     return out
 
 
+def _cells(res: dict) -> str:
+    p = (res.get("main") or {}).get("predictions") or [{}]
+    return str(p[0].get("cells", "-"))
+
+
+def _span(c) -> str:
+    return f"{min(c)}" if min(c) == max(c) else f"{min(c)}-{max(c)}"
+
+
 def _fmt_t(t) -> str:
     return "never" if t is None else f"{t:.3g}"
 
@@ -101,7 +112,8 @@ def report_lines(res: dict) -> List[str]:
              "dense cluster remains. Prediction: the fastest admissible mode m pi/Delta of the dispersion "
              "relation (fegran.evolve.dispersion, 1D FE) and the maxima of +-cos(m pi y/Delta) "
              "(corner maxima included). Delta_c from fegran.strip.stability (1D FE).", "",
-             "| case (mesh) | Delta | seeds | nucleated per seed | mean | at dense | fastest mode m: count | "
+             "| case (mesh) | Delta | seeds | nucleated per seed | mean | at dense | fastest mode m: clusters (1D FE, "
+             f"{_cells(res)} cells) | "
              "Delta/Delta_c | measured / (Delta/Delta_c) | t single per seed | final corner, Yc | wall per run (s) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for key in ("main", "refine", "jr", *[k for k in res if k.startswith("var_")]):
@@ -113,7 +125,10 @@ def report_lines(res: dict) -> List[str]:
             rr = [r for r in runs if r["delta"] == pd["delta"]]
             p = pd.get("prediction")
             ptxt = "not computed" if p is None else (f"m = {p['m_fastest']} (k = {p['k_fastest']:.3f}): "
-                                                     f"{min(p['clusters_of_mode'])}-{max(p['clusters_of_mode'])}")
+                                                     f"{_span(p['clusters_of_mode'])}")
+            if p is not None and p.get("m_second") is not None:
+                gap = 1.0 - p["sigma_second"] / p["sigma_fastest"]
+                ptxt += f"; next m = {p['m_second']}: {_span(p['clusters_of_second'])}, sigma {100 * gap:.1f} % lower"
             corners = ", ".join(f"{r['corner'] or 'none'} {r['Yc_final']:+.3f}" for r in rr)
             walls = np.array([r["wall_time"] for r in rr])
             lines.append(f"| {st['label']} (ny = {rr[0]['ny']}) | {pd['delta']:g} | {len(rr)} | "
