@@ -91,6 +91,14 @@ def test_driver_statistics_against_its_series(tmp_path):
     again = study.run(tmp_path)
     assert summ.stat().st_mtime_ns == mtime
     assert [r["n_nucleated"] for r in again["runs"]] == pd["n_nucleated"]
+    # a larger time cap continues the runs that stopped at the cap, from their checkpoints
+    longer = SelectionStudy(L=L, f=0.030, deltas=[3.0], seeds=[0], crs=CRS, nx=6, t_end=3.3e4, dt_max=1e4)
+    t0, nc0, _ = _csv_series(tmp_path / "delta3_seed0" / "series.csv")
+    ext = longer.run(tmp_path)["runs"][0]
+    t1, nc1, _ = _csv_series(tmp_path / "delta3_seed0" / "series.csv")
+    assert t1[-1] == pytest.approx(3.3e4) and ext["t_final"] == t1[-1] and ext["t_cap"] == 3.3e4
+    assert np.array_equal(t1[: t0.size], t0) and np.array_equal(nc1[: nc0.size], nc0)
+    assert ext["n_nucleated"] == nc1.max()
     other = SelectionStudy(L=L, f=0.030, deltas=[3.0], seeds=[0], crs=CRS, nx=6, t_end=3e4, dt_max=1e4, noise=0.02)
     with pytest.raises(ParameterError, match="out"):
         other.run(tmp_path)
@@ -112,6 +120,7 @@ def _mpi_env():
     return env
 
 
+@pytest.mark.slow
 @pytest.mark.mpi
 def test_cli_two_ranks_match_serial(tmp_path, fegran_cmd):
     """The runs dealt out over 2 ranks give the serial records (and the JSON/PNG of the CLI)."""
@@ -126,8 +135,8 @@ def test_cli_two_ranks_match_serial(tmp_path, fegran_cmd):
         assert p.returncode == 0, p.stderr[-2000:]
         res[n] = json.loads(p.stdout)
     for a, b in zip(res[1]["runs"], res[2]["runs"]):
-        assert (a["seed"], a["n_nucleated"], a["steps"], a["t_end"]) == (b["seed"], b["n_nucleated"], b["steps"],
-                                                                         b["t_end"])
+        assert (a["seed"], a["n_nucleated"], a["steps"], a["t_final"]) == (b["seed"], b["n_nucleated"], b["steps"],
+                                                                           b["t_final"])
         assert a["Yc_final"] == pytest.approx(b["Yc_final"], rel=1e-10, abs=1e-14)
     assert (tmp_path / "r2" / "selection.png").exists() and (tmp_path / "r2" / "selection.json").exists()
 

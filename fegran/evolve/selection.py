@@ -102,7 +102,7 @@ def run_statistics(series: Dict[str, list], z_dense: float = Z_DENSE) -> dict:
     n_max = int(nc.max())
     i_max = int(np.flatnonzero(nc == n_max)[0])
     out = {"n_nucleated": n_max, "t_nucleated": float(t[i_max]), "t_single": None,
-           "n_clusters_final": int(nc[-1]), "t_end": float(t[-1]), "n_at_dense": None, "t_dense": None}
+           "n_clusters_final": int(nc[-1]), "t_final": float(t[-1]), "n_at_dense": None, "t_dense": None}
     dense = np.flatnonzero(np.asarray(series["z_min"], dtype=float) < z_dense) if "z_min" in series else []
     if len(dense):
         out["n_at_dense"], out["t_dense"] = int(nc[dense[0]]), float(t[dense[0]])
@@ -175,16 +175,25 @@ class SelectionStudy:
         for d in self.deltas:
             for s in self.seeds:
                 summ = self.run_dir(Path(out), d, s) / SUMMARY
-                if summ.exists() and not self._matches(json.loads(summ.read_text()), d, s):
+                if summ.exists() and self._status(json.loads(summ.read_text()), d, s, out) == "other":
                     raise ParameterError("out", str(out), "a directory whose runs have the same parameters "
                                          f"(found a run with other parameters in {summ.parent}; use a new --out)")
 
     def _want(self, delta: float, seed: int) -> dict:
         return {"config": _plain(self.config(delta, seed).to_dict()), **self.key()}
 
-    def _matches(self, rec: dict, delta: float, seed: int) -> bool:
+    def _status(self, rec: dict, delta: float, seed: int, out: PathLike) -> str:
+        """``"same"`` (the finished run is this study's), ``"extend"`` (it stopped at a smaller time cap
+        before a steady state: continue it from its checkpoint) or ``"other"`` (other parameters)."""
         want = self._want(delta, seed)
-        return {k: rec.get(k) for k in want} == want
+        if rec.get("config") != want["config"] or rec.get("steady_tol") != want["steady_tol"]:
+            return "other"
+        cap, t_final = float(rec["t_cap"]), rec.get("t_final")
+        if t_final is None:          # a record without its end time: the last row of its series
+            t_final = json.loads((self.run_dir(out, delta, seed) / "series.json").read_text())["t"][-1]
+        if cap == self.t_end or (rec.get("steady") and t_final <= self.t_end):
+            return "same"            # a steady end before either cap is the same run
+        return "extend" if (not rec.get("steady") and cap < self.t_end) else "other"
 
     @staticmethod
     def run_dir(out: Path, delta: float, seed: int) -> Path:
@@ -203,9 +212,13 @@ class SelectionStudy:
         summ = d / SUMMARY
         if summ.exists():
             old = json.loads(summ.read_text())
-            if self._matches(old, delta, seed):
+            status = self._status(old, delta, seed, out)
+            if status == "same":
                 return _with_statistics(old, d)
-            self.check_cache(out)                          # raises ParameterError naming the run
+            if status == "other":
+                self.check_cache(out)                      # raises ParameterError naming the run
+            log.info("selection: Delta = %g seed %d: continuing from t = %g to the cap %g", delta, seed,
+                     json.loads((d / "series.json").read_text())["t"][-1], self.t_end)
         evo = Evolution(cfg, comm)
         runner = Runner(evo, out=d, checkpoint_every=25, snapshot_every=0, progress=progress, vtk=False)
         t0 = time.perf_counter()
@@ -214,7 +227,7 @@ class SelectionStudy:
         diag = evo.diagnostics()
         rec = {**want, "delta": float(delta), "seed": int(seed), "nx": cfg.nx, "ny": cfg.ny,
                "Yc_final": res.Yc_final, "z_min_final": res.z_min_final, "cluster_y": diag.get("cluster_y", []),
-               "steady": res.steady, "steps": res.steps, "mass_drift": res.mass_drift,
+               "steady": res.steady, "t_final": res.t_end, "steps": res.steps, "mass_drift": res.mass_drift,
                "wall_time": res.wall_time, "wall_this_call": time.perf_counter() - t0}
         if comm.rank == 0:
             write_text_atomic(summ, dumps(rec, indent=1))
