@@ -255,18 +255,52 @@ class SelectionStudy:
                 "per_delta": [summarise([r for r in runs if r["delta"] == float(d)]) for d in self.deltas]}
 
 
+def collect(study: "SelectionStudy", out: PathLike) -> dict:
+    """What ``out`` holds of ``study``, without running anything: finished runs as :meth:`SelectionStudy.run`
+    returns them, runs under way from their last checkpoint (``finished: False``, final state unknown;
+    ``n_nucleated`` only once ``z_min < Z_DENSE`` was reached: in every finished run the count had its
+    maximum by then), runs not started left out.  The same dict as ``run`` plus ``complete``."""
+    out = Path(out)
+    runs = []
+    for d in study.deltas:
+        for s in study.seeds:
+            rd = study.run_dir(out, d, s)
+            summ, ck = rd / SUMMARY, rd / "checkpoint" / "state.json"
+            if summ.exists() and study._status(json.loads(summ.read_text()), d, s, out) == "same":
+                runs.append({**_with_statistics(json.loads(summ.read_text()), rd), "finished": True})
+            elif ck.exists():
+                st = json.loads(ck.read_text())
+                if st["config"] != study._want(d, s)["config"]:
+                    continue
+                series = {k: [r[k] for r in st["series"]] for k in ("t", "n_clusters", "z_min", "Yc")}
+                stats = run_statistics(series)
+                if stats["t_dense"] is None:     # still in the first stage: its count is not known yet
+                    stats["n_nucleated"] = stats["t_nucleated"] = None
+                runs.append({"delta": float(d), "seed": int(s), "nx": study.nx, "ny": st["config"]["ny"], **stats,
+                             "t_single": None, "corner": None, "Yc_final": series["Yc"][-1],
+                             "z_min_final": series["z_min"][-1], "steady": False, "steps": st["step"],
+                             "wall_time": st.get("wall_time"), "finished": False})
+    per = [summarise([r for r in runs if r["delta"] == float(d)]) for d in study.deltas
+           if any(r["delta"] == float(d) for r in runs)]
+    return {"L": study.L, "f": study.f, "crs": study.crs.name, "nx": study.nx, "D": study.D, "noise": study.noise,
+            "t_end": study.t_end, "dt_max": study.dt_max, "runs": runs, "per_delta": per,
+            "complete": len(runs) == len(study.deltas) * len(study.seeds) and all(r["finished"] for r in runs)}
+
+
 def summarise(runs: List[dict]) -> dict:
     """Per Delta: counts per seed, their mean and spread, times to a single cluster, final corners."""
-    n = np.array([r["n_nucleated"] for r in runs], dtype=float)
+    n = np.array([r["n_nucleated"] for r in runs if r["n_nucleated"] is not None], dtype=float)
     ts = [r["t_single"] for r in runs]
     tsf = np.array([t for t in ts if t is not None], dtype=float)
     return {"delta": runs[0]["delta"], "seeds": [r["seed"] for r in runs],
-            "n_nucleated": [int(v) for v in n], "mean": float(n.mean()), "std": float(n.std(ddof=0)),
+            "n_nucleated": [r["n_nucleated"] for r in runs],
+            "mean": float(n.mean()) if n.size else None, "std": float(n.std(ddof=0)) if n.size else None,
             "t_nucleated": [r["t_nucleated"] for r in runs],
             "t_single": ts, "t_single_median": float(np.median(tsf)) if tsf.size else None,
             "n_single": int(tsf.size), "corner": [r["corner"] for r in runs],
             "Yc_final": [r["Yc_final"] for r in runs],
-            "all_one_corner_cluster": all(r["corner"] is not None for r in runs)}
+            "all_one_corner_cluster": all(r["corner"] is not None for r in runs),
+            "finished": [r.get("finished", True) for r in runs]}
 
 
 def predictions(study: SelectionStudy, delta_c: float, cells: Optional[int] = None) -> List[dict]:

@@ -25,7 +25,7 @@ def selection_png(studies: Sequence[dict], path, delta_c: float, predictions: Op
     markers = "osD^v"
     dmax = 0.0
     for i, st in enumerate(studies):
-        runs = st["runs"]
+        runs = [r for r in st["runs"] if r["n_nucleated"] is not None]     # runs still in their first stage: none
         d = np.array([r["delta"] for r in runs])
         n = np.array([r["n_nucleated"] for r in runs], dtype=float)
         # one marker per seed; seeds with the same count are spread sideways so that each is seen
@@ -34,10 +34,11 @@ def selection_png(studies: Sequence[dict], path, delta_c: float, predictions: Op
             idx = np.flatnonzero((d == key[0]) & (n == key[1]))
             offs[idx] = (np.arange(idx.size) - 0.5 * (idx.size - 1)) * 0.06
         shift = (i - 0.5 * (len(studies) - 1)) * 0.25
-        lab = st.get("label") or f"measured per seed, nx = {st['nx']}"
+        lab = (st.get("label") or f"nx = {st['nx']}") + ": per seed (bar: mean)"
         ax.plot(d + shift + offs, n, markers[i % len(markers)], ms=5, mfc="none", label=lab, color=f"C{i}")
         pd = st["per_delta"]
-        ax.plot([p["delta"] + shift for p in pd], [p["mean"] for p in pd], "_", ms=16, mew=2, color=f"C{i}")
+        ax.plot([p["delta"] + shift for p in pd if p["mean"] is not None],
+                [p["mean"] for p in pd if p["mean"] is not None], "_", ms=16, mew=2, color=f"C{i}")
         dmax = max(dmax, float(d.max()))
     if predictions:
         dp = np.array([p["delta"] for p in predictions])

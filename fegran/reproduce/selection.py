@@ -87,9 +87,17 @@ def stage_selection(ctx: Context) -> dict:
     return out
 
 
+def _cap(res: dict) -> str:
+    return f"{(res.get('main') or {}).get('t_end', float('nan')):g}"
+
+
 def _cells(res: dict) -> str:
     p = (res.get("main") or {}).get("predictions") or [{}]
     return str(p[0].get("cells", "-"))
+
+
+def _fmt(v) -> str:
+    return "?" if v is None else f"{v:.2f}"
 
 
 def _span(c) -> str:
@@ -97,7 +105,7 @@ def _span(c) -> str:
 
 
 def _fmt_t(t) -> str:
-    return "never" if t is None else f"{t:.3g}"
+    return "not by the cap" if t is None else f"{t:.3g}"
 
 
 def report_lines(res: dict) -> List[str]:
@@ -105,7 +113,8 @@ def report_lines(res: dict) -> List[str]:
     if not res:
         return []
     lines = ["", "### Cluster selection (issue 11, section 2)", "",
-             "Each run starts from the strip plus 1 % seeded noise and goes on until steady (t <= 1e6). "
+             "Each run starts from the strip plus seeded noise (RMS 1 % unless the case says otherwise) and goes on "
+             f"until steady (t <= {_cap(res)}). "
              "*Nucleated* = the maximum cluster count of the run (fegran.base.clusters: maxima of the column "
              "density, corner maxima included, prominence > 10 % of the mean); *at dense* = the count when the "
              "first cluster is within 1 % of close packing (z_min < 1.01); *single* = the time from which one "
@@ -129,14 +138,16 @@ def report_lines(res: dict) -> List[str]:
             if p is not None and p.get("m_second") is not None:
                 gap = 1.0 - p["sigma_second"] / p["sigma_fastest"]
                 ptxt += f"; next m = {p['m_second']}: {_span(p['clusters_of_second'])}, sigma {100 * gap:.1f} % lower"
-            corners = ", ".join(f"{r['corner'] or 'none'} {r['Yc_final']:+.3f}" for r in rr)
-            walls = np.array([r["wall_time"] for r in rr])
+            corners = ", ".join(f"{r['corner'] or 'none'} {r['Yc_final']:+.3f}" if r.get("finished", True)
+                                else f"(unfinished, t = {r['t_final']:.3g}: {r['n_clusters_final']} cl.)" for r in rr)
+            walls = np.array([r["wall_time"] or np.nan for r in rr])
             lines.append(f"| {st['label']} (ny = {rr[0]['ny']}) | {pd['delta']:g} | {len(rr)} | "
-                         f"{', '.join(str(n) for n in pd['n_nucleated'])} | {pd['mean']:.2f} | "
-                         f"{', '.join(str(r['n_at_dense']) for r in rr)} | {ptxt} | {pd['delta_over_delta_c']:.2f} | "
-                         f"{pd['mean'] / pd['delta_over_delta_c']:.2f} | "
-                         f"{', '.join(_fmt_t(r['t_single']) for r in rr)} | {corners} | "
-                         f"{walls.min():.0f}-{walls.max():.0f} |")
+                         f"{', '.join('?' if n is None else str(n) for n in pd['n_nucleated'])} | "
+                         f"{_fmt(pd['mean'])} | "
+                         f"{', '.join('?' if r['n_at_dense'] is None else str(r['n_at_dense']) for r in rr)} | {ptxt} | {pd['delta_over_delta_c']:.2f} | "
+                         f"{_fmt(None if pd['mean'] is None else pd['mean'] / pd['delta_over_delta_c'])} | "
+                         f"{', '.join(_fmt_t(r['t_single']) if r.get('finished', True) else '?' for r in rr)} | "
+                         f"{corners} | {np.nanmin(walls):.0f}-{np.nanmax(walls):.0f} |")
     ref, main = res.get("refine"), res.get("main")
     if ref and main:
         d = ref["per_delta"][0]["delta"]
