@@ -19,7 +19,7 @@ import pytest
 from fegran.base.clusters import count_clusters
 from fegran.base.errors import ParameterError
 from fegran.constitutive.relations import get_crs
-from fegran.evolve.selection import SUMMARY, Z_DENSE, SelectionStudy, clusters_of_mode, run_statistics
+from fegran.evolve.selection import SUMMARY, Z_DENSE, SelectionStudy, clusters_of_mode, collect, run_statistics
 
 CRS = get_crs("grossman")
 L = CRS.convert_L(12500.0)
@@ -85,6 +85,8 @@ def test_driver_statistics_against_its_series(tmp_path):
     pd = res["per_delta"][0]
     assert pd["n_nucleated"] == [r["n_nucleated"] for r in res["runs"]]
     assert pd["mean"] == pytest.approx(np.mean(pd["n_nucleated"]))
+    got = collect(study, tmp_path)                     # read-only: the same records
+    assert got["complete"] and [r["n_nucleated"] for r in got["runs"]] == pd["n_nucleated"]
     # cached: nothing is run or written again
     summ = tmp_path / "delta3_seed0" / SUMMARY
     mtime = summ.stat().st_mtime_ns
