@@ -174,3 +174,20 @@ def test_reproduce_stage_reports_its_runs(tmp_path, monkeypatch):
                if line.startswith("| grossman, f = 0.03, nx = 4"))
     assert f"| 3 | 2 | {', '.join(map(str, counts))} |" in row and f"m = {p['m_fastest']} " in row
     assert_png(res["png"], colours=[(0.0, 0.0, 0.0)])
+
+
+def test_a_run_in_use_is_refused(tmp_path):
+    """A run folder locked by a live process is refused before anything is built; a stale lock is taken over."""
+    from fegran.evolve.selection import _run_lock
+
+    run = tmp_path / "delta3_seed0"
+    with _run_lock(run):
+        assert (run / "run.lock").read_text() == str(os.getpid())
+        study = SelectionStudy(L=L, f=0.030, deltas=[3.0], seeds=[0], crs=CRS, nx=4, t_end=10.0)
+        with pytest.raises(ParameterError, match="no other process"):
+            study.run_one(3.0, 0, tmp_path)
+    assert not (run / "run.lock").exists()
+    (run / "run.lock").write_text("999999999")        # no such process
+    with _run_lock(run):
+        pass
+    assert not (run / "run.lock").exists()

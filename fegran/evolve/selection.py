@@ -51,9 +51,10 @@ from __future__ import annotations
 
 import json
 import logging
-import math
+import os
 import time
-from dataclasses import asdict, dataclass, field
+from contextlib import contextmanager, nullcontext
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple
 
@@ -219,11 +220,12 @@ class SelectionStudy:
                 self.check_cache(out)                      # raises ParameterError naming the run
             log.info("selection: Delta = %g seed %d: continuing from t = %g to the cap %g", delta, seed,
                      json.loads((d / "series.json").read_text())["t"][-1], self.t_end)
-        evo = Evolution(cfg, comm)
-        runner = Runner(evo, out=d, checkpoint_every=25, snapshot_every=0, progress=progress, vtk=False)
-        t0 = time.perf_counter()
-        res = runner.run(t_end=self.t_end, until_steady=True, steady_tol=self.steady_tol,
-                         resume=(d / "checkpoint" / "state.json").exists())
+        with _run_lock(d) if comm.rank == 0 else nullcontext():
+            evo = Evolution(cfg, comm)
+            runner = Runner(evo, out=d, checkpoint_every=25, snapshot_every=0, progress=progress, vtk=False)
+            t0 = time.perf_counter()
+            res = runner.run(t_end=self.t_end, until_steady=True, steady_tol=self.steady_tol,
+                             resume=(d / "checkpoint" / "state.json").exists())
         diag = evo.diagnostics()
         rec = {**want, "delta": float(delta), "seed": int(seed), "nx": cfg.nx, "ny": cfg.ny,
                "Yc_final": res.Yc_final, "z_min_final": res.z_min_final, "cluster_y": diag.get("cluster_y", []),
@@ -324,6 +326,37 @@ def predictions(study: SelectionStudy, delta_c: float, cells: Optional[int] = No
                     "clusters_of_second": None if second is None else list(clusters_of_mode(int(second["m"]))),
                     "delta_over_delta_c": float(d) / delta_c, "cells": disp.cells})
     return out
+
+
+@contextmanager
+def _run_lock(run_dir: Path):
+    """``run_dir/run.lock`` (this process's pid) while the run is stepped: a second process on the same
+    run is refused (ParameterError); a lock left by a process that no longer exists is taken over."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    lock = run_dir / "run.lock"
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            break
+        except FileExistsError:
+            try:
+                pid = int(lock.read_text().strip() or 0)
+                os.kill(pid, 0)
+            except (ValueError, ProcessLookupError, FileNotFoundError):
+                lock.unlink(missing_ok=True)       # stale
+                continue
+            except PermissionError:
+                pass
+            raise ParameterError("out", str(run_dir), f"a run folder that no other process is running "
+                                 f"(process {pid} holds {lock})") from None
+    else:
+        raise ParameterError("out", str(run_dir), f"a run folder whose lock {lock} can be taken")
+    try:
+        os.write(fd, str(os.getpid()).encode())
+        os.close(fd)
+        yield
+    finally:
+        lock.unlink(missing_ok=True)
 
 
 def _with_statistics(rec: dict, run_dir: Path) -> dict:
