@@ -46,6 +46,9 @@ def test_statistics_of_a_known_history():
     s = run_statistics({"t": t, "n_clusters": nc, "z_min": zmin})
     assert (s["n_nucleated"], s["t_nucleated"], s["n_at_dense"], s["t_dense"], s["t_single"]) == (3, 3.0, 2, 5.0, 7.0)
     assert s["count_history"] == [[0.0, 1], [2.0, 2], [3.0, 3], [5.0, 2], [7.0, 1]]
+    # maxima of the initial noise (count 3 at t = 0, relaxed to the strip by t = 1) are not nucleated clusters
+    s = run_statistics({"t": t, "n_clusters": [3, 1, 2, 2, 2, 2, 1, 1, 1], "z_min": zmin})
+    assert (s["n_nucleated"], s["t_nucleated"], s["n_at_dense"], s["t_single"]) == (2, 2.0, 2, 6.0)
     # one cluster all along: "single" only once it is dense; never dense: no single cluster yet
     assert run_statistics({"t": t, "n_clusters": [1] * 9, "z_min": zmin})["t_single"] == 5.0
     assert run_statistics({"t": t, "n_clusters": [1] * 9, "z_min": [2.0] * 9})["t_single"] is None

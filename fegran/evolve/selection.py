@@ -16,7 +16,9 @@ are dealt out over the ranks (each run serial on ``COMM_SELF``).
 Statistics of one run, read from its series (:func:`run_statistics`):
 
 * ``n_nucleated`` -- the number of clusters *after the first stage*: the
-  maximum of ``n_clusters`` (:mod:`fegran.base.clusters`) over the run.
+  maximum of ``n_clusters`` (:mod:`fegran.base.clusters`) over the run,
+  from the first time the count is 1 (a strong initial noise has maxima of
+  its own, which relax to the strip within ~10 time units).
   Why the maximum: the strip starts as one cluster; during the linear
   stage the count stays 1 until a lateral ripple exceeds the 10 %
   prominence threshold; then the nucleated clusters appear at the wall
@@ -100,8 +102,11 @@ def run_statistics(series: Dict[str, list], z_dense: float = Z_DENSE) -> dict:
     nc = np.asarray(series["n_clusters"], dtype=int)
     if t.size == 0:
         raise ParameterError("series", "empty", "at least one row")
-    n_max = int(nc.max())
-    i_max = int(np.flatnonzero(nc == n_max)[0])
+    # the initial noise can have prominent maxima of its own (RMS 5 %: 2-4 "clusters" at t = 0); they
+    # relax within ~10 time units to the strip (count 1), from which the instability nucleates
+    i0 = int(np.argmax(nc == 1)) if np.any(nc == 1) else 0
+    n_max = int(nc[i0:].max())
+    i_max = i0 + int(np.flatnonzero(nc[i0:] == n_max)[0])
     out = {"n_nucleated": n_max, "t_nucleated": float(t[i_max]), "t_single": None,
            "n_clusters_final": int(nc[-1]), "t_final": float(t[-1]), "n_at_dense": None, "t_dense": None}
     dense = np.flatnonzero(np.asarray(series["z_min"], dtype=float) < z_dense) if "z_min" in series else []
@@ -260,8 +265,8 @@ class SelectionStudy:
 def collect(study: "SelectionStudy", out: PathLike) -> dict:
     """What ``out`` holds of ``study``, without running anything: finished runs as :meth:`SelectionStudy.run`
     returns them, runs under way from their last checkpoint (``finished: False``, final state unknown;
-    ``n_nucleated`` only once ``z_min < Z_DENSE`` was reached: in every finished run the count had its
-    maximum by then), runs not started left out.  The same dict as ``run`` plus ``complete``."""
+    ``n_nucleated`` is the maximum so far, a lower bound, given only once ``z_min < Z_DENSE`` was
+    reached), runs not started left out.  The same dict as ``run`` plus ``complete``."""
     out = Path(out)
     runs = []
     for d in study.deltas:

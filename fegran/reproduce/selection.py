@@ -115,7 +115,8 @@ def report_lines(res: dict) -> List[str]:
     lines = ["", "### Cluster selection (issue 11, section 2)", "",
              "Each run starts from the strip plus seeded noise (RMS 1 % unless the case says otherwise) and goes on "
              f"until steady (t <= {_cap(res)}). "
-             "*Nucleated* = the maximum cluster count of the run (fegran.base.clusters: maxima of the column "
+             "*Nucleated* = the maximum cluster count of the run from the first time it is 1 (the strip; "
+             "maxima of a strong initial noise relax within ~10 time units) (fegran.base.clusters: maxima of the column "
              "density, corner maxima included, prominence > 10 % of the mean); *at dense* = the count when the "
              "first cluster is within 1 % of close packing (z_min < 1.01); *single* = the time from which one "
              "dense cluster remains. Prediction: the fastest admissible mode m pi/Delta of the dispersion "
