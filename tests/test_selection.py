@@ -125,7 +125,6 @@ def _mpi_env():
     return env
 
 
-@pytest.mark.slow
 @pytest.mark.mpi
 def test_cli_two_ranks_match_serial(tmp_path, fegran_cmd):
     """The runs dealt out over 2 ranks give the serial records (and the JSON/PNG of the CLI)."""

@@ -2,7 +2,7 @@
 
 At L = 1.25e4, f = 0.030 (Grossman CRs; Delta_c = 0.841) the study of
 :mod:`fegran.evolve.selection` runs every ``(Delta, seed)`` of the settings'
-``select`` entry; a mesh-refinement check repeats one Delta on a finer mesh,
+``select`` entry; a mesh-refinement check repeats some Deltas on a finer mesh,
 and one Delta is run with the Jenkins-Richman CRs at the paper's f = 0.0378
 (JR is unstable there).  The runs live in ``OUT/selection/<case>/`` (cached
 and resumable by the driver itself), so ``fegran selection`` and this stage
@@ -21,7 +21,7 @@ F_SELECT = 0.030
 
 def studies(settings: dict) -> List[tuple]:
     """``(key, label, SelectionStudy, folder name)`` of every study of the settings' ``select`` entry:
-    ``main`` (Grossman, f = 0.030), ``refine`` (one Delta on a finer mesh), ``jr`` (JR CRs at the
+    ``main`` (Grossman, f = 0.030), ``refine`` (some Deltas on a finer mesh), ``jr`` (JR CRs at the
     paper's f) and the ``var_*`` variants (other noise or D)."""
     from fegran.constitutive.relations import get_crs
     from fegran.evolve.selection import SelectionStudy
@@ -30,7 +30,7 @@ def studies(settings: dict) -> List[tuple]:
     s = dict(settings["select"])
     todo = [("main", "grossman", F_SELECT, s["deltas"], s["seeds"], s["nx"], {})]
     if s.get("refine_nx"):
-        todo.append(("refine", "grossman", F_SELECT, [s["refine_delta"]], s["refine_seeds"], s["refine_nx"], {}))
+        todo.append(("refine", "grossman", F_SELECT, s["refine_deltas"], s["refine_seeds"], s["refine_nx"], {}))
     if s.get("jr_delta"):
         todo.append(("jr", "jr", F_PAPER, [s["jr_delta"]], s["seeds"], s["nx"], {}))
     for key, var in (s.get("variants") or {}).items():
@@ -150,10 +150,10 @@ def report_lines(res: dict) -> List[str]:
                          f"{', '.join(_fmt_t(r['t_single']) if r.get('finished', True) else '?' for r in rr)} | "
                          f"{corners} | {np.nanmin(walls):.0f}-{np.nanmax(walls):.0f} |")
     ref, main = res.get("refine"), res.get("main")
-    if ref and main:
-        d = ref["per_delta"][0]["delta"]
+    for pdr in (ref["per_delta"] if ref and main else []):
+        d = pdr["delta"]
         pairs = [(r, next((q for q in main["runs"] if q["delta"] == d and q["seed"] == r["seed"]), None))
-                 for r in ref["runs"]]
+                 for r in ref["runs"] if r["delta"] == d]
         same = sum(1 for r, q in pairs if q is not None and q["n_nucleated"] == r["n_nucleated"])
         each = ", ".join(f"seed {r['seed']}: {q['n_nucleated'] if q else '-'} vs {r['n_nucleated']}" for r, q in pairs)
         lines += ["", f"Mesh check at Delta = {d:g}: the nucleated count is the same on nx = {main['nx']} and "

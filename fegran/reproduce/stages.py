@@ -36,7 +36,7 @@ SETTINGS: Dict[str, Dict[str, object]] = {
               "select": {"deltas": [3.0, 5.0], "seeds": 2, "nx": 12}},
     "full": {"curve_n": 60, "cells": 400, "nx": 96, "ny": 64, "evolve_nx": 32, "evolve_t_end": 20000.0,
              "coarsen_nx": 24, "coarsen_t_end": 1e6, "coarsen_snap": 10,
-             "select": {"deltas": [3.0, 5.0, 8.0], "seeds": 6, "nx": 12, "refine_delta": 3.0, "refine_seeds": 3,
+             "select": {"deltas": [3.0, 5.0, 8.0], "seeds": 6, "nx": 12, "refine_deltas": [3.0, 5.0], "refine_seeds": 3,
                         "refine_nx": 24, "jr_delta": 5.0, "t_end": 3e6,
                         "variants": {"var_noise": {"deltas": [5.0], "params": {"noise": 0.05}}}}},
 }
