@@ -24,6 +24,7 @@ import numpy as np
 from fegran.reproduce.cache import Context, Stage
 from fegran.reproduce.states import stage_states
 from fegran.reproduce.phase import stage_phase
+from fegran.reproduce.selection import stage_selection
 
 
 L_PAPER = 1.25e4
@@ -36,13 +37,17 @@ SETTINGS: Dict[str, Dict[str, object]] = {
               "coarsen_nx": 12, "coarsen_t_end": 1e6, "coarsen_snap": 10,
               "states": {"diagram_nx": 12, "diagram_ny": 12, "diagram_delta": 2.0, "nx": 12, "ny_per": 4.0,
                          "deltas": [2.0], "jr_deltas": [], "refined": None, "refined_delta": None},
-              "phase_nL": 3, "phase_nf": 8},
+              "phase_nL": 3, "phase_nf": 8,
+              "select": {"deltas": [3.0, 5.0], "seeds": 2, "nx": 12}},
     "full": {"curve_n": 60, "cells": 400, "nx": 96, "ny": 64, "evolve_nx": 32, "evolve_t_end": 20000.0,
              "coarsen_nx": 24, "coarsen_t_end": 1e6, "coarsen_snap": 10,
              "states": {"diagram_nx": 16, "diagram_ny": 18, "diagram_delta": 3.0, "nx": 16, "ny_per": 6.0,
                         "deltas": [2.0, 3.0, 5.0], "jr_deltas": [2.0, 3.0], "refined": [24, 9.0],
                         "refined_delta": 3.0},
-             "phase_nL": 30, "phase_nf": 24},
+             "phase_nL": 30, "phase_nf": 24,
+             "select": {"deltas": [3.0, 5.0, 8.0], "seeds": 6, "nx": 12, "refine_deltas": [3.0, 5.0], "refine_seeds": 3,
+                        "refine_nx": 24, "jr_delta": 5.0, "t_end": 3e6,
+                        "variants": {"var_noise": {"deltas": [5.0], "params": {"noise": 0.05}}}}},
 }
 
 
@@ -349,6 +354,7 @@ STAGES: List[Stage] = [
     Stage("states", stage_states, ["states"], title="Every steady state, all branches, the selection claim"),
     Stage("phase", stage_phase, ["phase_nL", "phase_nf"], needs=["marginal", "wnl"],
           title="The (L, f) phase diagram (issue 11 section 4)"),
+    Stage("selection", stage_selection, ["select", "cells"], title="Cluster selection over (Delta, seed) (issue 11)"),
 ]
 
 # issue 11, sections 1 and 3: the dispersion relation and critical slowing down (own module)
