@@ -20,12 +20,14 @@ def cmd_reproduce(args) -> int:
 
     check_out_dir("out", args.out)
     lock_out(args.out)                   # two reports into one folder at once are refused
-    if mode == "full":
-        import logging
-        logging.getLogger("fegran").info(
-            "full setting: %s; expect roughly 1-2 hours on 2 cores (Delta = 5 coarsening: ~25 min, "
-            "2D continuation on 96x64: ~10 min per case) "
-            "(completed stages are cached in %s/cache)", SETTINGS["full"], args.out)
+    import logging
+
+    from fegran.reproduce.durations import announce
+
+    log = logging.getLogger("fegran.reproduce")
+    log.info("setting %s: %s (completed stages are cached in %s/cache)", mode, SETTINGS[mode], args.out)
+    log.info("%s", announce(mode) or f"setting {mode}: no measured duration recorded yet "
+                                     "(fegran/reproduce/durations.py)")
     res = reproduce(Path(args.out), mode=mode, only=args.only, force=args.force)
     emit(args, {"report": res["report"], "mode": mode, "seconds": res["seconds"],
                 "stages": {k: {"seconds": v.get("_seconds"), "cached": v.get("_cached")}
@@ -33,11 +35,21 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
+def _measured(mode: str) -> str:
+    from fegran.reproduce.durations import MEASURED
+
+    rec = MEASURED.get(mode)
+    if rec is None:
+        return "duration not measured yet"
+    return f"measured {rec['seconds'] / 60:.1f} min on {rec.get('cpus', '?')} cores, {rec.get('date', '?')}"
+
+
 def register(sub) -> None:
     p = sub.add_parser("reproduce", help="regenerate the paper's figures and numbers; writes report.md")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--quick", action="store_true", help="coarse meshes, short runs (default; minutes)")
-    g.add_argument("--full", action="store_true", help="paper resolution (hours; says how long before it starts)")
+    g.add_argument("--quick", action="store_true", help=f"coarse meshes, short runs (default; {_measured('quick')})")
+    g.add_argument("--full", action="store_true", help=f"finer meshes, longer runs ({_measured('full')}; "
+                                                       "logged before it starts)")
     p.add_argument("--out", default="results", help="output folder (default results/)")
     p.add_argument("--only", nargs="+", default=None, help="run only these stages")
     p.add_argument("--force", action="store_true", help="ignore cached stages")

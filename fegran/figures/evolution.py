@@ -20,14 +20,18 @@ from fegran.figures.base import new_figure
 PathLike = Union[str, Path]
 
 
-def snapshot_title(evo, t: float, Yc: Optional[float] = None, n_clusters: Optional[int] = None) -> str:
+def snapshot_title(evo, t: float, Yc: Optional[float] = None, n_clusters: Optional[int] = None,
+                   parameters: bool = True) -> str:
     """Title of a density snapshot of ``evo`` (an :class:`fegran.evolve.model.Evolution`): parameters, t, Yc, clusters.
 
-    The picture itself is fegran's one density picture,
-    :func:`fegran.figures.fields.density_png` (which takes ``evo`` directly).
+    ``parameters=False``: only ``t, Yc, clusters`` (a snapshot of a panel whose title, see
+    :func:`snapshot_panel`, carries the parameters once).  The picture itself is fegran's one density
+    picture, :func:`fegran.figures.fields.density_png` (which takes ``evo`` directly).
     """
     c = evo.cfg
-    title = f"L = {c.L:g}, f = {c.f:g}, Delta = {c.delta:g} ({c.crs.name} CRs): t = {t:.4g}"
+    title = f"t = {t:.4g}"
+    if parameters:
+        title = f"L = {c.L:g}, f = {c.f:g}, Delta = {c.delta:g} ({c.crs.name} CRs), mesh {c.nx} x {c.ny}: " + title
     if Yc is not None:
         title += f", Yc = {Yc:+.4f}"
     if n_clusters is not None:
@@ -35,18 +39,27 @@ def snapshot_title(evo, t: float, Yc: Optional[float] = None, n_clusters: Option
     return title
 
 
-def snapshot_panel(pngs: Sequence[PathLike], path: PathLike, labels: Optional[Sequence[str]] = None) -> Path:
-    """Side-by-side panel of snapshot PNGs (the layout of the paper's Fig. 4)."""
+def snapshot_panel(pngs: Sequence[PathLike], path: PathLike, labels: Optional[Sequence[str]] = None,
+                   title: str = "") -> Path:
+    """Side-by-side panel of snapshot PNGs (the layout of the paper's Fig. 4).
+
+    Each snapshot keeps its own axes, colour bar and (short) title; ``labels`` add a line under
+    each one (never above: that is where the snapshot's title is), ``title`` goes once above all.
+    """
     from matplotlib.image import imread
 
     imgs = [imread(str(p)) for p in pngs]
-    fig, axes = new_figure(1, len(imgs), figsize=(2.6 * len(imgs), 2.6 * imgs[0].shape[0] / imgs[0].shape[1]))
+    h, w = imgs[0].shape[:2]
+    width = 3.2 * len(imgs)
+    fig, axes = new_figure(1, len(imgs), figsize=(width, 3.2 * h / w + (0.6 if title else 0.0) + (0.3 if labels else 0.0)))
     axes = np.atleast_1d(axes)
     for i, (ax, im) in enumerate(zip(axes, imgs)):
         ax.imshow(im)
         ax.set_axis_off()
         if labels is not None:
-            ax.set_title(labels[i], fontsize=10)
+            ax.text(0.5, -0.01, labels[i], transform=ax.transAxes, ha="center", va="top", fontsize=9)
+    if title:
+        fig.suptitle(title, fontsize=11)
     fig.tight_layout()
     return save_figure(fig, path, dpi=150)
 

@@ -17,7 +17,7 @@ supercritical, and with the Jenkins-Richman CRs for the same physical box.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Dict, List
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -31,9 +31,9 @@ DELTA_C_PAPER = 1.28
 #: resolution and run-length settings; "quick" must finish in minutes on 2 cores
 SETTINGS: Dict[str, Dict[str, object]] = {
     "quick": {"curve_n": 24, "cells": 160, "nx": 32, "ny": 16, "evolve_nx": 24, "evolve_t_end": 5000.0,
-              "coarsen_nx": 12, "coarsen_t_end": 1e6, "coarsen_snap": 10},
+              "coarsen_nx": 12, "coarsen_t_end": 1e6, "coarsen_snap": 10, "probe_t_end": 2000.0},
     "full": {"curve_n": 60, "cells": 400, "nx": 96, "ny": 64, "evolve_nx": 32, "evolve_t_end": 20000.0,
-             "coarsen_nx": 24, "coarsen_t_end": 1e6, "coarsen_snap": 10},
+             "coarsen_nx": 24, "coarsen_t_end": 1e6, "coarsen_snap": 10, "probe_t_end": 2000.0},
 }
 
 
@@ -222,12 +222,14 @@ def stage_fig3(ctx: Context) -> dict:
         if coef is None:
             continue
         pts = [p for p in case["branch"] if p["branch"] != "strip"]
-        series = [([p["delta"] for p in pts], [abs(p["Yc"]) for p in pts], "2D continuation (dolfinx)",
-                   [p.get("stable") for p in pts])]
+        series = [([p["delta"] for p in pts], [abs(p["Yc"]) for p in pts],
+                   f"2D continuation, P1 {ctx.settings['nx']} x {ctx.settings['ny']}", [p.get("stable") for p in pts])]
         ev = (ctx.results.get("evolve") or {}).get("cases", {}).get(key)
         if ev:
+            # their own meshes (nx x ceil(nx Delta)); the like-for-like comparison is the fig2_compare stage
             series.append(([r["delta"] for r in ev["runs"]], [abs(r["Yc_final"]) for r in ev["runs"]],
-                           "time-dependent runs, final states"))
+                           f"time-dependent end states, P1 lumped {ctx.settings['evolve_nx']} x ceil("
+                           f"{ctx.settings['evolve_nx']} Delta)"))
         png = plot_bifurcation_curve(dc, coef, str(ctx.fig(f"fig3_{key}.png")), series=series,
                                      delta_bif=case.get("delta_bif"), L=case["L"], f=case["f"], crs=case["crs"])
         # the ratio 2D / MT420 at the branch points closest to threshold
@@ -244,8 +246,12 @@ D_EVOLVE = 1.0e4
 
 
 def _evolve_run(ctx: Context, case: dict, delta: float, nx: int, t_end: float, seed: int, tag: str,
-                snapshot_every: int = 0, D: float = D_EVOLVE, noise: float = 0.05) -> dict:
-    """One time-dependent run from the strip density plus seeded noise (the paper's initial state)."""
+                snapshot_every: int = 0, D: float = D_EVOLVE, noise: float = 0.05, ny: Optional[int] = None,
+                until_steady: bool = True, figure: bool = True) -> dict:
+    """One time-dependent run from the strip density plus seeded noise (the paper's initial state).
+
+    ``ny`` (default ``ceil(nx Delta)``) fixes the mesh of a threshold probe to that of the run it belongs to.
+    """
     from fegran.constitutive.relations import get_crs
     from fegran.evolve import EvolveConfig, Evolution, Runner
     from fegran.figures.evolution import snapshot_title
@@ -253,27 +259,30 @@ def _evolve_run(ctx: Context, case: dict, delta: float, nx: int, t_end: float, s
 
     crs = get_crs(case["crs"])
     L = crs.convert_L(L_PAPER)
-    cfg = EvolveConfig(L=L, f=case["f"], delta=delta, crs=crs, nx=nx, D=D, noise=noise, seed=seed)
+    cfg = EvolveConfig(L=L, f=case["f"], delta=delta, crs=crs, nx=nx, ny=ny, D=D, noise=noise, seed=seed)
     evo = Evolution(cfg.validate())
     run_dir = ctx.out / "evolve" / f"{case['key']}_{tag}"
 
     def on_snapshot(runner, rec):
+        # short titles: the panel (snapshot_panel) carries the parameters once, above all snapshots
         return density_png(runner.evo, run_dir / "png" / f"density_{rec['index']:04d}.png",
-                           snapshot_title(runner.evo, rec["t"], Yc=rec["Yc"], n_clusters=rec["n_clusters"]))
+                           snapshot_title(runner.evo, rec["t"], Yc=rec["Yc"], n_clusters=rec["n_clusters"],
+                                          parameters=False))
 
     runner = Runner(evo, out=run_dir, checkpoint_every=50, snapshot_every=snapshot_every, progress=False,
                     on_snapshot=on_snapshot if snapshot_every else None)
     # near threshold the unstable strip changes by ~ sigma * amplitude per unit time: a loose
     # steady test would stop there before the instability grows ("exponential slowdown")
-    res = runner.run(t_end=t_end, until_steady=True, steady_tol=1e-9, resume=(run_dir / "checkpoint").exists())
-    png = density_png(evo, ctx.fig(f"evolve_{case['key']}_{tag}.png"),
+    res = runner.run(t_end=t_end, until_steady=until_steady, steady_tol=1e-9,
+                     resume=(run_dir / "checkpoint").exists())
+    png = None if not figure else density_png(evo, ctx.fig(f"evolve_{case['key']}_{tag}.png"),
                       f"time-dependent run, t = {res.t_end:.4g}: L = {L:.6g}, f = {case['f']:.5g}, "
                       f"Delta = {delta:g} ({case['crs']} CRs), Yc = {res.Yc_final:+.3g}, "
-                      f"{res.n_clusters_final} cluster(s)")
+                      f"{res.n_clusters_final} cluster(s); mesh {nx} x {cfg.ny} (P1, lumped)")
     return {"delta": delta, "seed": seed, "D": D, "t_end": res.t_end, "steps": res.steps, "steady": res.steady,
             "snapshots": res.snapshots,
             "Yc_final": res.Yc_final, "n_clusters_final": res.n_clusters_final, "z_min_final": res.z_min_final,
-            "mass_drift": res.mass_drift, "wall_time": res.wall_time, "steps_per_second": res.steps_per_second,
+            "rate_final": res.rate_final, "mass_drift": res.mass_drift, "wall_time": res.wall_time, "steps_per_second": res.steps_per_second,
             "series": res.series_json, "xdmf": res.xdmf, "png": png, "nx": nx, "ny": cfg.ny}
 
 
@@ -287,6 +296,154 @@ def stage_evolve(ctx: Context) -> dict:
         runs = [_evolve_run(ctx, case, D, int(ctx.settings["evolve_nx"]), float(ctx.settings["evolve_t_end"]),
                             seed=1, tag=f"delta{D:g}".replace(".", "p")) for D in FIG2_DELTAS]
         out["cases"][case["key"]] = {"label": case["label"], "f": case["f"], "crs": case["crs"], "runs": runs}
+    return out
+
+
+def growth_rate(series: Dict[str, Sequence[float]], theta: float = 1.0, floor: float = 1e-12) -> Optional[dict]:
+    """Growth rate ``sigma`` of ``|Yc|(t)`` in the linear regime of a time-dependent run.
+
+    Per accepted step, the rate of the theta scheme's amplification ``g = |Yc_{k+1}|/|Yc_k|`` of one
+    linear mode, ``g = (1 + (1-theta) sigma dt)/(1 - theta sigma dt)``, solved for ``sigma``: this is the
+    eigenvalue of the spatially discrete problem whatever ``sigma dt`` (backward Euler's late steps have
+    ``|sigma| dt >> 1``, where ``ln g/dt`` would underestimate a decay tenfold).  The median over a window:
+    a run that grows (``max |Yc| > 5 |Yc(0)|``) on ``[t_x/4, t_x]``, ``t_x`` the time ``|Yc|`` reaches 20 %
+    of its maximum (before saturation); any other run on ``[t_last/4, t_last]``, ``t_last`` its last point
+    above ``floor`` (a decayed mode's round-off level).  ``None`` without a step in the window.
+    """
+    t = np.asarray(series["t"], dtype=float)
+    y = np.abs(np.asarray(series["Yc"], dtype=float))
+    ok = y > floor
+    if not np.any(ok):
+        return None
+    if y.max() > 5.0 * y[0]:
+        t_hi = t[np.flatnonzero(y >= 0.2 * y.max())[0]]
+    else:
+        t_hi = t[ok][-1]
+    win = ok & (t >= 0.25 * t_hi) & (t <= t_hi)
+    idx = np.flatnonzero(win[:-1] & win[1:])
+    if idx.size == 0:
+        return None
+    dt = t[idx + 1] - t[idx]
+    g = y[idx + 1] / y[idx]
+    sig = (g - 1.0) / (dt * (theta * g + 1.0 - theta))
+    return {"sigma": float(np.median(sig)), "spread": float(np.ptp(sig)), "t_from": float(t[idx[0]]),
+            "t_to": float(t[idx[-1] + 1]), "steps": int(idx.size)}
+
+
+def threshold_from_rates(points: Sequence[Sequence[float]], near: float) -> Tuple[Optional[float], str]:
+    """The Delta where the measured growth rate changes sign, and how it was found.
+
+    ``"interpolated"``: linearly between the two ``(Delta, sigma)`` points of the sign change nearest
+    ``near``; without a sign change ``"extrapolated"``: the zero of the line through the two points
+    nearest ``near`` (a coarse mesh whose threshold lies outside the probes); ``(None, "none")`` with
+    fewer than two points.
+    """
+    pts = sorted((float(d), float(s_)) for d, s_ in points if s_ is not None)
+    cross = [((d0, s0), (d1, s1)) for (d0, s0), (d1, s1) in zip(pts, pts[1:]) if s0 < 0.0 <= s1]
+    if cross:
+        (d0, s0), (d1, s1) = min(cross, key=lambda c: abs(0.5 * (c[0][0] + c[1][0]) - near))
+        how = "interpolated"
+    else:
+        two = sorted(sorted(pts, key=lambda p: abs(p[0] - near))[:2])
+        if len(two) < 2 or two[1][1] == two[0][1]:
+            return None, "none"
+        (d0, s0), (d1, s1) = two
+        how = "extrapolated"
+    return d0 + (d1 - d0) * (-s0) / (s1 - s0), how
+
+
+#: relative distance of the two threshold probes of a time-dependent mesh from the steady solver's pitchfork
+PROBE_OFFSET = 0.015
+
+
+def _steady_on_mesh(case: dict, D: float, nx: int, ny: int) -> dict:
+    """The steady solver (P1 in z, bordered Newton, continuation) on the time-dependent run's mesh: its own
+    pitchfork ``delta_bif`` on that mesh, and the state at ``D`` (strip below, the + branch above)."""
+    import time as _time
+
+    from fegran.constitutive.relations import get_crs
+    from fegran.continuation.driver import DeltaContinuation
+    from fegran.steady.problem import SteadyProblem
+    from fegran.steady.solver import SteadySolver
+    from fegran.steady.stability import LinearStability
+
+    t0 = _time.perf_counter()
+    crs = get_crs(case["crs"])
+    L = crs.convert_L(L_PAPER)
+    dc = float(case["delta_c"])
+    prob = SteadyProblem(L, case["f"], 0.9 * dc, crs=crs, nx=nx, ny=ny)
+    stop = max(D, 1.1 * dc)          # far enough past the 1D threshold to find the pitchfork of this mesh
+    r = DeltaContinuation(prob).run(0.9 * dc, stop, branches=(+1,) if stop == D else ())
+    d_bif = r.delta_bif
+    if d_bif is not None and D > d_bif and stop != D:
+        r = DeltaContinuation(prob).run(0.9 * dc, D, branches=(+1,))
+    if d_bif is None or D <= d_bif:
+        prob.delta = D
+        prob.initial_guess()
+        SteadySolver(prob).solve()
+        stable, kind = LinearStability(prob).solve().stable, "strip"
+    else:
+        br = r.branches[0] if r.branches else None
+        if br is None or not br.points or abs(br.points[-1].delta - D) > 1e-8:
+            raise RuntimeError(f"continuation on {nx} x {ny} did not reach Delta = {D} (pitchfork at {d_bif})")
+        stable, kind = br.points[-1].stable, "branch +"
+    d = prob.diagnostics()
+    return {"delta": D, "nx": nx, "ny": ny, "delta_bif": d_bif, "kind": kind, "Yc": d["Yc"], "z_min": d["z_min"],
+            "stable": stable, "seconds": _time.perf_counter() - t0}
+
+
+def time_dependent_threshold(ctx: Context, case: dict, nx: int, ny: int, near: float, t_end: float,
+                             extra: Sequence[Sequence[float]] = ()) -> dict:
+    """The time-dependent model's own discrete threshold on the mesh ``nx x ny``: two probe runs at
+    ``near (1 -+ PROBE_OFFSET)`` (``near``: e.g. the steady solver's pitchfork on that mesh), their growth
+    rates (:func:`growth_rate`) and, with any ``extra`` ``(Delta, sigma)``, :func:`threshold_from_rates`."""
+    import json as _json
+
+    probes, rates = [], list(extra)
+    for sgn in (-1.0, +1.0):
+        Dp = near * (1.0 + sgn * PROBE_OFFSET)
+        pr = _evolve_run(ctx, case, Dp, nx, t_end, seed=1, tag=f"probe_{nx}x{ny}_{'lo' if sgn < 0 else 'hi'}",
+                         ny=ny, until_steady=False, figure=False)
+        g = growth_rate(_json.loads(Path(pr["series"]).read_text()))
+        probes.append({"delta": Dp, "t_end": pr["t_end"], "growth": g, "wall_time": pr["wall_time"]})
+        rates.append((Dp, g["sigma"] if g else None))
+    dc, how = threshold_from_rates(rates, near)
+    return {"delta_c": dc, "how": how, "probes": probes}
+
+
+def stage_fig2_compare(ctx: Context) -> dict:
+    """Fig. 2, like for like: each time-dependent end state beside the steady solver's state on the *same*
+    mesh (nx x ceil(nx Delta), graded, the same nodes), each with epsilon from its own discrete threshold.
+
+    The two discrete problems share the mesh and the P1 space but are not identical: the time-dependent
+    model's unknown is the density nt = 1/z (P1) with its loss and mass lumped (vertex rule), the steady
+    solver's is z (P1) with quadrature; so their thresholds differ by O(h^2) and each is measured:
+    the steady solver's is the continuation's pitchfork on that mesh, the time-dependent one's is where
+    the growth rate of |Yc| (``growth_rate``) changes sign, from two short probe runs on the same mesh at
+    ``Delta_bif (1 -+ PROBE_OFFSET)`` (:func:`time_dependent_threshold`).
+    """
+    import json as _json
+
+    nx = int(ctx.settings["evolve_nx"])
+    t_probe = float(ctx.settings["probe_t_end"])
+    out = {"cases": {}}
+    for key, evc in ((ctx.results.get("evolve") or {}).get("cases") or {}).items():
+        case = next(c for c in _cases(ctx) if c["key"] == key)
+        rows = []
+        for run in evc["runs"]:
+            D, ny = float(run["delta"]), int(run["ny"])
+            st = _steady_on_mesh(case, D, nx, ny)
+            rate = growth_rate(_json.loads(Path(run["series"]).read_text()))
+            near = st["delta_bif"] if st["delta_bif"] is not None else float(case["delta_c"])
+            # the probes only: the run's own rate comes from whatever window its length allowed
+            th = time_dependent_threshold(ctx, case, nx, ny, near, t_probe)
+            dc_e, how, probes = th["delta_c"], th["how"], th["probes"]
+            rows.append({"delta": D, "nx": nx, "ny": ny, "steady": st, "delta_c_evolve_how": how,
+                         "evolve": {"Yc": run["Yc_final"], "z_min": run["z_min_final"], "t_end": run["t_end"],
+                                    "steady": run["steady"], "rate_final": run.get("rate_final"), "growth": rate,
+                                    "n_clusters": run["n_clusters_final"]},
+                         "delta_c_evolve": dc_e, "probes": probes})
+        out["cases"][key] = {"label": evc["label"], "crs": evc["crs"], "f": evc["f"], "rows": rows}
     return out
 
 
@@ -321,8 +478,10 @@ def stage_coarsening(ctx: Context) -> dict:
         snaps = [sn for sn in r.pop("snapshots", []) if sn.get("png")]
         if snaps:
             pick = [snaps[int(i)] for i in np.unique(np.linspace(0, len(snaps) - 1, 5).round())]
-            r["png_panel"] = str(snapshot_panel([sn["png"] for sn in pick], ctx.fig(f"fig4_snapshots_seed{seed}.png"),
-                                                labels=[f"t = {sn['t']:.3g}" for sn in pick]))
+            r["png_panel"] = str(snapshot_panel(
+                [sn["png"] for sn in pick], ctx.fig(f"fig4_snapshots_seed{seed}.png"),
+                title=f"Fig. 4: density snapshots, Delta = 5, L = {L_PAPER:g}, f = {f:g} (Grossman CRs), D = 1, "
+                      f"noise seed {seed}, mesh {r['nx']} x {r['ny']} (P1, lumped)"))
         out["runs"].append(r)
     return out
 
@@ -335,6 +494,8 @@ STAGES: List[Stage] = [
     Stage("evolve", stage_evolve, ["evolve_nx", "evolve_t_end"], needs=["marginal", "wnl"],
           title="Fig. 2: final states of the time-dependent runs"),
     Stage("fig3", stage_fig3, [], needs=["steady", "wnl", "evolve"], title="Fig. 3: Yc(Delta), MT420 and the 2D branch"),
+    Stage("fig2_compare", stage_fig2_compare, ["probe_t_end"], needs=["marginal", "wnl", "evolve"],
+          title="Fig. 2 like for like: time-dependent end states and the steady solver on the same mesh"),
     Stage("coarsening", stage_coarsening, ["coarsen_nx", "coarsen_t_end", "coarsen_snap"], needs=["marginal", "wnl"],
           title="Fig. 4: coarsening at Delta = 5"),
 ]

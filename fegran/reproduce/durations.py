@@ -1,0 +1,39 @@
+"""Measured durations of the reproduction settings: the record a run writes (``OUT/durations.json``, made by
+:func:`make_record` from the stages' own wall times) and the record shipped with fegran (:data:`MEASURED`),
+which ``fegran reproduce`` announces before it starts.  No guessed durations: :data:`MEASURED` is copied from
+the ``durations.json`` of fresh runs (every stage computed, none cached), with where and when they ran.
+"""
+from __future__ import annotations
+
+import datetime
+import os
+import platform
+from typing import Dict, Optional
+
+#: fresh runs from an empty --out folder, copied from their durations.json (seconds per stage)
+MEASURED: Dict[str, dict] = {}
+
+
+def make_record(mode: str, results: Dict[str, dict], wall: float) -> dict:
+    """The record of a run: each stage's seconds (measured when it ran), whether it came from the cache
+    now, the sum, this call's wall time, where and when."""
+    stages = {k: {"seconds": v.get("_seconds"), "cached": bool(v.get("_cached"))} for k, v in results.items()}
+    return {"mode": mode, "stages": stages,
+            "seconds": sum(s["seconds"] or 0.0 for s in stages.values()),
+            "fresh": not any(s["cached"] for s in stages.values()),
+            "wall_this_call": wall, "host": platform.node(), "cpus": os.cpu_count(),
+            "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")}
+
+
+def format_record(rec: dict) -> str:
+    """One line: total minutes, the stages' seconds, where and when, fresh or partly cached."""
+    st = ", ".join(f"{k} {v['seconds']:.0f} s" for k, v in rec["stages"].items() if v.get("seconds") is not None)
+    fresh = "fresh run" if rec.get("fresh") else "some stages from an earlier run's cache"
+    return (f"{rec['seconds'] / 60:.1f} min ({st}); measured {rec.get('date', '?')} on {rec.get('host', '?')} "
+            f"({rec.get('cpus', '?')} cores), {fresh}")
+
+
+def announce(mode: str) -> Optional[str]:
+    """The line ``fegran reproduce`` logs before it starts: the shipped measurement of ``mode``, if any."""
+    rec = MEASURED.get(mode)
+    return None if rec is None else f"setting {mode}: measured {format_record(rec)}"
