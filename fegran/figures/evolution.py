@@ -90,6 +90,8 @@ def series_png(series: Union[Dict[str, List], List[dict]], path: PathLike, title
         ax.set_xscale("log")
         ax.grid(alpha=0.3)
     if title:
-        axes[0].set_title(title)
+        import textwrap
+
+        axes[0].set_title("\n".join(textwrap.wrap(title, 72)), fontsize=10)   # wrapped, never cut off
     fig.tight_layout()
     return save_figure(fig, path, dpi=120)

@@ -474,7 +474,8 @@ def stage_coarsening(ctx: Context) -> dict:
         r["t_single_cluster"] = float(t[np.flatnonzero(nc > 1)[-1] + 1]) if np.any(nc > 1) else None
         r["png_series"] = str(series_png(ser, ctx.fig(f"fig4_clusters_seed{seed}.png"),
                                          title=f"Fig. 4: Delta = 5, L = {L_PAPER:g}, f = {f:g} (Grossman CRs), "
-                                               f"D = 1, noise seed {seed}", delta_over_delta_c=5.0 / dc))
+                                               f"D = 1, noise seed {seed}, mesh {r['nx']} x {r['ny']} (P1, lumped)",
+                                         delta_over_delta_c=5.0 / dc))
         snaps = [sn for sn in r.pop("snapshots", []) if sn.get("png")]
         if snaps:
             pick = [snaps[int(i)] for i in np.unique(np.linspace(0, len(snaps) - 1, 5).round())]
