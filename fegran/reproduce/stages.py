@@ -163,7 +163,7 @@ def stage_steady(ctx: Context) -> dict:
             res_case["states"]["3"]["png"] = density_png(
                 prob, ctx.fig(f"fig2_steady_{case['key']}_delta3.png"),
                 f"steady solver: L = {L:.6g}, f = {case['f']:g}, Delta = 3 ({case['crs']}); strip stable, "
-                f"Yc = {d['Yc']:+.3g}")
+                f"Yc = {d['Yc']:+.3g}; mesh {nx} x {ny} (P1)")
             out["cases"][case["key"]] = res_case
             continue
         dc = float(case["delta_c"])
@@ -197,7 +197,7 @@ def stage_steady(ctx: Context) -> dict:
                   "xdmf": write_state(fields_dir / f"delta{tag}.xdmf", prob)}
             st["png"] = density_png(prob, ctx.fig(f"fig2_steady_{case['key']}_delta{tag}.png"),
                                     f"steady solver: L = {L:.6g}, f = {case['f']:.5g}, Delta = {D:g} "
-                                    f"({case['crs']} CRs): {kind}, Yc = {d['Yc']:+.3g}")
+                                    f"({case['crs']} CRs): {kind}, Yc = {d['Yc']:+.3g}; mesh {nx} x {ny} (P1)")
             res_case["states"][tag] = st
         out["cases"][case["key"]] = res_case
     return out
