@@ -14,7 +14,7 @@ from typing import Dict, Optional
 MEASURED: Dict[str, dict] = {}
 
 
-def make_record(mode: str, results: Dict[str, dict], wall: float) -> dict:
+def make_record(mode: str, results: Dict[str, dict], wall: Optional[float]) -> dict:
     """The record of a run: each stage's seconds (measured when it ran), whether it came from the cache
     now, the sum, this call's wall time, where and when."""
     stages = {k: {"seconds": v.get("_seconds"), "cached": bool(v.get("_cached"))} for k, v in results.items()}
@@ -26,11 +26,34 @@ def make_record(mode: str, results: Dict[str, dict], wall: float) -> dict:
 
 
 def format_record(rec: dict) -> str:
-    """One line: total minutes, the stages' seconds, where and when, fresh or partly cached."""
+    """One line: total minutes, the stages' seconds, where and when, fresh or partly cached, and the stages
+    a record lacks (an interrupted run's record, :func:`record_from_cache`)."""
     st = ", ".join(f"{k} {v['seconds']:.0f} s" for k, v in rec["stages"].items() if v.get("seconds") is not None)
     fresh = "fresh run" if rec.get("fresh") else "some stages from an earlier run's cache"
-    return (f"{rec['seconds'] / 60:.1f} min ({st}); measured {rec.get('date', '?')} on {rec.get('host', '?')} "
-            f"({rec.get('cpus', '?')} cores), {fresh}")
+    missing = rec.get("missing") or []
+    total = f"{rec['seconds'] / 60:.1f} min" + (f" for the stages run, NOT including {', '.join(missing)}"
+                                                 if missing else "")
+    return (f"{total} ({st}); measured {rec.get('date', '?')} on {rec.get('host', '?')} "
+            f"({rec.get('cpus', '?')} cores), {fresh}{rec.get('remark', '')}")
+
+
+def record_from_cache(out, mode: str, stage_names) -> dict:
+    """The record of a run that did not finish (no ``durations.json``): the seconds its completed stages
+    wrote into ``OUT/cache``, and the names of the stages it lacks."""
+    import json
+    from pathlib import Path
+
+    results, last = {}, None
+    for name in stage_names:
+        f = Path(out) / "cache" / f"{name}.json"
+        if f.exists():
+            results[name] = json.loads(f.read_text())
+            last = max(last or 0.0, f.stat().st_mtime)
+    rec = make_record(mode, results, wall=None)
+    rec["missing"] = [n for n in stage_names if n not in results]
+    if last is not None:
+        rec["date"] = datetime.datetime.fromtimestamp(last, datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    return rec
 
 
 def announce(mode: str) -> Optional[str]:
