@@ -247,6 +247,8 @@ def plot_bifurcation_curve(delta_c: float, yc_coefficient: float, path: PathLike
                 clip_on=False)
     dd = np.linspace(delta_c, dmax, 300)
     B = (2.0 / (math.pi**2 * yc_coefficient)) ** 2
+    ymax = max([float(yc_coefficient * np.sqrt(dmax / delta_c - 1.0))]
+               + [float(np.max(np.abs(np.asarray(list(s_[1]), dtype=float)))) for s_ in sets if len(list(s_[1]))])
     ax.plot(dd, yc_coefficient * np.sqrt(dd / delta_c - 1.0), "k-", lw=1.3,
             label=rf"MT420: $|Y_c| = {yc_coefficient:.3g}\,(\Delta/\Delta_c - 1)^{{1/2}}$, $B$ = {B:.3g}")
     ax.axvline(delta_c, color="k", ls=":", lw=0.8, label=rf"1D $\Delta_c = \pi/k_c$ = {delta_c:.4g}")
@@ -255,7 +257,8 @@ def plot_bifurcation_curve(delta_c: float, yc_coefficient: float, path: PathLike
                 label=rf"2D pitchfork $\Delta_{{bif}}$ = {delta_bif:.4g}")
     ax.set_xlabel(r"aspect ratio $\Delta = L_y/L_x$")
     ax.set_ylabel(r"$|Y_c|$, lateral centre of mass (cmass), units of $L_y$")
-    ax.set_ylim(bottom=0.0)
+    # headroom: the legend (upper left) sits above every curve and point, never on them
+    ax.set_ylim(0.0, 1.75 * ymax)
     if with_stability:
         ax.plot([], [], "o", color="0.4", ms=5, label="filled: linearly stable")
         ax.plot([], [], "o", color="0.4", mfc="white", ms=5, label="open: unstable")
