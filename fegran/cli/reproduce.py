@@ -41,7 +41,8 @@ def _measured(mode: str) -> str:
     rec = MEASURED.get(mode)
     if rec is None:
         return "duration not measured yet"
-    return f"measured {rec['seconds'] / 60:.1f} min on {rec.get('cpus', '?')} cores, {rec.get('date', '?')}"
+    load = f" ({rec['load']})" if rec.get("load") else ""
+    return f"measured {rec['seconds'] / 60:.1f} min on {rec.get('cpus', '?')} cores{load}, {rec.get('date', '?')}"
 
 
 def register(sub) -> None:

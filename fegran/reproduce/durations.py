@@ -11,7 +11,21 @@ import platform
 from typing import Dict, Optional
 
 #: fresh runs from an empty --out folder, copied from their durations.json (seconds per stage)
-MEASURED: Dict[str, dict] = {}
+MEASURED: Dict[str, dict] = {
+    "quick": {
+        "mode": "quick", "seconds": 1942.9, "fresh": True, "host": "vm", "cpus": 2,
+        "date": "2026-12-15 18:10 UTC",
+        "load": "2 cores shared by five sessions, load average 10-15 during the run",
+        "stages": {
+            "marginal": {"seconds": 71.2, "cached": False},
+            "wnl": {"seconds": 38.3, "cached": False},
+            "steady": {"seconds": 112.9, "cached": False},
+            "evolve": {"seconds": 446.5, "cached": False},
+            "fig3": {"seconds": 1.8, "cached": False},
+            "fig2_compare": {"seconds": 672.4, "cached": False},
+            "coarsening": {"seconds": 599.8, "cached": False}},
+    },
+}
 
 
 def make_record(mode: str, results: Dict[str, dict], wall: Optional[float]) -> dict:
@@ -29,12 +43,15 @@ def format_record(rec: dict) -> str:
     """One line: total minutes, the stages' seconds, where and when, fresh or partly cached, and the stages
     a record lacks (an interrupted run's record, :func:`record_from_cache`)."""
     st = ", ".join(f"{k} {v['seconds']:.0f} s" for k, v in rec["stages"].items() if v.get("seconds") is not None)
-    fresh = "fresh run" if rec.get("fresh") else "some stages from an earlier run's cache"
+    cached = [k for k, v in rec["stages"].items() if v.get("cached")]
+    fresh = ("fresh run" if rec.get("fresh") or not cached else
+             f"{'every stage' if len(cached) == len(rec['stages']) else ', '.join(cached)} from the cache "
+             "(seconds of the run that computed it)")
     missing = rec.get("missing") or []
     total = f"{rec['seconds'] / 60:.1f} min" + (f" for the stages run, NOT including {', '.join(missing)}"
                                                  if missing else "")
     return (f"{total} ({st}); measured {rec.get('date', '?')} on {rec.get('host', '?')} "
-            f"({rec.get('cpus', '?')} cores), {fresh}{rec.get('remark', '')}")
+            f"({rec.get('cpus', '?')} cores), {fresh}" + (f"; {rec['load']}" if rec.get("load") else ""))
 
 
 def record_from_cache(out, mode: str, stage_names) -> dict:
@@ -59,4 +76,4 @@ def record_from_cache(out, mode: str, stage_names) -> dict:
 def announce(mode: str) -> Optional[str]:
     """The line ``fegran reproduce`` logs before it starts: the shipped measurement of ``mode``, if any."""
     rec = MEASURED.get(mode)
-    return None if rec is None else f"setting {mode}: measured {format_record(rec)}"
+    return None if rec is None else f"setting {mode} took {format_record(rec)}"
