@@ -214,6 +214,10 @@ def fig2_comparisons(res: dict) -> List[Comparison]:
                 if eps_s and eps_e and eps_s > 0 and eps_e > 0:
                     notes.append(f"at equal eps (abs Yc/eps^(1/2), each from its own threshold): "
                                  f"{(ye / eps_e ** 0.5) / (ys / eps_s ** 0.5) - 1.0:+.3g}")
+                    if min(eps_s, eps_e) < 0.01:
+                        # the probes' threshold is a linear interpolation over +-1.5 %: a few 1e-4 in Delta
+                        notes.append("eps < 0.01: the equal-eps figure is limited by the accuracy of the "
+                                     "time runs' threshold (linear between probes 3 % apart)")
             else:
                 agree, measure = ye - ys, "abs. diff of abs Yc (strip or decaying)"
                 notes.append(f"z_min rel. diff {ev['z_min'] / st['z_min'] - 1.0:+.2g}")
