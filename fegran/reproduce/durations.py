@@ -25,6 +25,19 @@ MEASURED: Dict[str, dict] = {
             "fig2_compare": {"seconds": 672.4, "cached": False},
             "coarsening": {"seconds": 599.8, "cached": False}},
     },
+    "full": {
+        "mode": "full", "seconds": 3914.0, "fresh": True, "host": "vm", "cpus": 2,
+        "date": "2026-12-15 18:43 UTC",
+        "load": "2 cores shared by five sessions, load average 4-15 during the run",
+        "stages": {
+            "marginal": {"seconds": 110.5, "cached": False},
+            "wnl": {"seconds": 86.2, "cached": False},
+            "steady": {"seconds": 2314.1, "cached": False},
+            "evolve": {"seconds": 280.9, "cached": False},
+            "fig3": {"seconds": 0.4, "cached": False},
+            "fig2_compare": {"seconds": 396.6, "cached": False},
+            "coarsening": {"seconds": 725.2, "cached": False}},
+    },
 }
 
 
