@@ -13,22 +13,30 @@ from typing import Dict, Optional
 #: fresh runs from an empty --out folder, copied from their durations.json (seconds per stage)
 MEASURED: Dict[str, dict] = {
     "quick": {
-        "mode": "quick", "seconds": 1942.9, "fresh": True, "host": "vm", "cpus": 2,
-        "date": "2026-12-15 18:10 UTC",
-        "load": "2 cores shared by five sessions, load average 10-15 during the run",
+        "mode": "quick", "seconds": 653.1, "fresh": True, "host": "vm", "cpus": 2,
+        "date": "2026-12-15 19:08 UTC",
+        "load": "idle machine (load average below 1.5); every stage computed once from an empty --out, in "
+                "three calls (the first stopped at a settings error of the phase stage, which was then rerun)",
         "stages": {
-            "marginal": {"seconds": 71.2, "cached": False},
-            "wnl": {"seconds": 38.3, "cached": False},
-            "steady": {"seconds": 112.9, "cached": False},
-            "evolve": {"seconds": 446.5, "cached": False},
-            "fig3": {"seconds": 1.8, "cached": False},
-            "fig2_compare": {"seconds": 672.4, "cached": False},
-            "coarsening": {"seconds": 599.8, "cached": False}},
+            "marginal": {"seconds": 18.4, "cached": False},
+            "wnl": {"seconds": 11.1, "cached": False},
+            "steady": {"seconds": 28.2, "cached": False},
+            "evolve": {"seconds": 145.2, "cached": False},
+            "fig3": {"seconds": 0.4, "cached": False},
+            "fig2_compare": {"seconds": 192.3, "cached": False},
+            "coarsening": {"seconds": 148.1, "cached": False},
+            "states": {"seconds": 8.5, "cached": False},
+            "phase": {"seconds": 24.9, "cached": False},
+            "selection": {"seconds": 46.2, "cached": False},
+            "dynamics": {"seconds": 29.5, "cached": False}},
     },
     "full": {
         "mode": "full", "seconds": 3914.0, "fresh": True, "host": "vm", "cpus": 2,
         "date": "2026-12-15 18:43 UTC",
-        "load": "2 cores shared by five sessions, load average 4-15 during the run",
+        "load": "2 cores shared by five sessions, load average 4-15 during the run; the stages added since "
+                "were measured on their own under the same load: dynamics 183 s, states 770 s, phase about "
+                "4400 s (Grossman 2168 s + JR 2197 s), selection 36 runs of 12 s to 32 min each",
+        "missing": ["states", "phase", "selection", "dynamics"],
         "stages": {
             "marginal": {"seconds": 110.5, "cached": False},
             "wnl": {"seconds": 86.2, "cached": False},

@@ -38,7 +38,7 @@ SETTINGS: Dict[str, Dict[str, object]] = {
               "states": {"diagram_nx": 12, "diagram_ny": 12, "diagram_delta": 2.0, "nx": 12, "ny_per": 4.0,
                          "deltas": [2.0], "jr_deltas": [], "refined": None, "refined_delta": None},
               "phase_nL": 3, "phase_nf": 8,
-              "select": {"deltas": [3.0, 5.0], "seeds": 2, "nx": 12}},
+              "select": {"deltas": [3.0], "seeds": 3, "nx": 12}},
     "full": {"curve_n": 60, "cells": 400, "nx": 96, "ny": 64, "evolve_nx": 32, "evolve_t_end": 20000.0,
              "coarsen_nx": 24, "coarsen_t_end": 1e6, "coarsen_snap": 10, "probe_t_end": 2000.0,
              "states": {"diagram_nx": 16, "diagram_ny": 18, "diagram_delta": 3.0, "nx": 16, "ny_per": 6.0,
