@@ -212,8 +212,8 @@ def report_lines(r: dict) -> List[str]:
           "as 1/(c |eps|). Each evolve run is compared with the dispersion relation on its own x-mesh (whose "
           "threshold is its own); the rest of the difference is the run's 2D mesh (its y-spacing and "
           "crossed cells), and it grows as sigma -> 0 near the threshold (docs/dispersion.md). The paper's cluster count Delta/Delta_c and the count of "
-          "the fastest mode (m/2 wavelengths) are compared in the rows above; the measured counts are those of "
-          "issue 11, section 2.", ""]
+          "the fastest mode (m/2 wavelengths) are compared in the rows above; the measured counts are in the "
+          "section on cluster selection.", ""]
     return L
 
 

@@ -55,7 +55,7 @@ def report_section(res: dict) -> List[str]:
     """Markdown rows for the report: the phase diagram against the paper's claims, per CR set."""
     if not res:
         return []
-    lines = ["", "## The (L, f) phase diagram (issue 11 section 4)", "",
+    lines = ["", "## The (L, f) phase diagram", "",
              "Per L value: instability interval (f1, f2) by FE + SLEPc (200 P2 cells), B zeros and Delta_c roots by "
              "Chebyshev collocation (route b), each a root found at its own L. Comparisons at L = 1.25e4 (the "
              "paper's): f* against the `marginal` stage (FE, its `cells`), B zeros against the `wnl` stage "

@@ -112,7 +112,7 @@ def report_lines(res: dict) -> List[str]:
     """The report section: one row per (case, Delta) with the measured counts, the prediction and Delta/Delta_c."""
     if not res:
         return []
-    lines = ["", "### Cluster selection (issue 11, section 2)", "",
+    lines = ["", "## Cluster selection: nucleated clusters against the fastest mode and Delta/Delta_c", "",
              "Each run starts from the strip plus seeded noise (RMS 1 % unless the case says otherwise) and goes on "
              f"until steady (t <= {_cap(res)}). "
              "*Nucleated* = the maximum cluster count of the run from the first time it is 1 (the strip; "

@@ -515,8 +515,8 @@ STAGES: List[Stage] = [
           title="Fig. 4: coarsening at Delta = 5"),
     Stage("states", stage_states, ["states"], title="Every steady state, all branches, the selection claim"),
     Stage("phase", stage_phase, ["phase_nL", "phase_nf"], needs=["marginal", "wnl"],
-          title="The (L, f) phase diagram (issue 11 section 4)"),
-    Stage("selection", stage_selection, ["select", "cells"], title="Cluster selection over (Delta, seed) (issue 11)"),
+          title="The (L, f) phase diagram"),
+    Stage("selection", stage_selection, ["select", "cells"], title="Cluster selection over (Delta, seed)"),
 ]
 
 # issue 11, sections 1 and 3: the dispersion relation and critical slowing down (own module)

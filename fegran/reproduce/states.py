@@ -113,7 +113,7 @@ def report_section(res: dict) -> List[str]:
     """Markdown lines: the states at each point against the paper's claim (mesh and seconds on every row)."""
     if not res:
         return []
-    lines = ["", "## Every steady state and the selection claim (issue 15)", "",
+    lines = ["", "## Every steady state and the selection claim", "",
              "Paper: all 2D steady states but one -- one island in a corner, period twice the box -- are "
              "unstable (from time runs). fegran: every state found by deflated Newton at fixed (L, f, Delta), "
              "its quasi-static stability (SLEPc), and whether the stable states are exactly the corner-island "
