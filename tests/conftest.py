@@ -23,3 +23,15 @@ PYTHON = sys.executable
 def fegran_cmd():
     """argv prefix that runs the fegran command with this interpreter."""
     return [PYTHON, "-m", "fegran"]
+
+
+def json_failure(stdout: str, code: int) -> dict:
+    """``--json`` on a failed run: stdout is exactly one strict JSON object, ``ok: false`` with the exit code."""
+    import json
+
+    def no_constants(c):
+        raise ValueError(f"non-strict JSON constant {c}")
+    obj = json.loads(stdout, parse_constant=no_constants)
+    assert isinstance(obj, dict) and obj["ok"] is False and obj["exit_code"] == code, stdout
+    assert stdout.count("\n") == 1 and obj["error"], stdout
+    return obj

@@ -12,6 +12,7 @@ import subprocess
 
 import numpy as np
 import pytest
+from conftest import json_failure
 
 
 def _square(n: int = 4, height: float = 1.0, beta: float = 0.0):
@@ -78,7 +79,7 @@ def test_mesh_bad_input_exits_2_and_writes_nothing(fegran_cmd, tmp_path, make, a
                                                 for a in args] + ["--json"],
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 2, (p.stdout, p.stderr)
-    assert p.stdout == "" and f"{name} must be" in p.stderr
+    assert f"{name} must be" in p.stderr and f"{name} must be" in json_failure(p.stdout, 2)["error"]
     assert set(tmp_path.iterdir()) == before
 
 

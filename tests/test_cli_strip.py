@@ -9,6 +9,7 @@ from fegran.cli import main
 from fegran.constitutive.relations import get_crs
 from fegran.strip.stability import sigma_min, solve_stability
 from fegran.strip.shooting import shoot
+from conftest import json_failure
 
 
 def _run_json(capsys, argv):
@@ -98,8 +99,8 @@ def test_bad_input_exits_2_and_names_the_range(capsys, tmp_path, argv, name, all
         main(argv + ["--json"])
     assert e.value.code == 2
     cap = capsys.readouterr()
-    assert cap.out == ""
     assert f"{name} must be" in cap.err and allowed in cap.err
+    assert f"{name} must be" in json_failure(cap.out, 2)["error"]      # --json: the one answer, on stdout
     assert not out.exists(), "nothing is written for bad input"
 
 
@@ -107,5 +108,6 @@ def test_bad_input_exit_code_through_python_m(fegran_cmd, tmp_path):
     out = tmp_path / "never"
     p = subprocess.run(fegran_cmd + ["stability-curve", "--L", "0", "--out", str(out), "--json"],
                        capture_output=True, text=True, timeout=120)
-    assert p.returncode == 2 and "L must be > 0" in p.stderr and p.stdout == ""
+    assert p.returncode == 2 and "L must be > 0" in p.stderr
+    assert "L must be > 0" in json_failure(p.stdout, 2)["error"]
     assert not out.exists()

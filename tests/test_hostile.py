@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import json_failure
 
 FEGRAN = [sys.executable, "-m", "fegran"]
 TINY_STEADY = ["--f", "0.030", "--delta", "0.7", "--nx", "8", "--ny", "4"]
@@ -51,7 +52,10 @@ def assert_refused(pr, prog, option, code=2):
     msgs = fegran_lines(pr.stderr, prog)
     assert len(msgs) == 1, pr.stderr[-2000:]
     assert f"{option} must be" in msgs[0], msgs[0]
-    assert pr.stdout == ""
+    if "--json" in pr.args:
+        assert msgs[0] == json_failure(pr.stdout, code)["error"]     # the same one message
+    else:
+        assert pr.stdout == ""
     return msgs[0]
 
 
@@ -469,7 +473,7 @@ def test_sigint_one_line_naming_the_checkpoint_and_lock_refuses_a_second_run(tmp
         if p.poll() is None:
             p.kill()
     assert p.returncode == 130
-    assert "Traceback" not in stderr and stdout == ""
+    assert "Traceback" not in stderr and "interrupted" in json_failure(stdout, 130)["error"]
     msgs = fegran_lines(stderr, "evolve")
     assert len(msgs) == 1 and "interrupted" in msgs[0] and str(out / "checkpoint") in msgs[0], stderr[-1000:]
     assert "--resume" in msgs[0]
@@ -485,7 +489,7 @@ def test_mpi_bad_out_ends_both_ranks_with_one_message(tmp_path, a_file):
         assert pr.returncode == 2, pr.stderr[-2000:]
         msgs = fegran_lines(pr.stderr, prog)
         assert len(msgs) == 1 and "out must be" in msgs[0], pr.stderr[-2000:]
-        assert "Traceback" not in pr.stderr and pr.stdout == ""
+        assert "Traceback" not in pr.stderr and "out must be" in json_failure(pr.stdout, 2)["error"]
 
 
 @pytest.mark.mpi
@@ -497,7 +501,7 @@ def test_mpi_failure_on_one_rank_ends_every_rank_promptly(tmp_path):
     assert pr.returncode == 1, pr.stderr[-2000:]
     msgs = fegran_lines(pr.stderr, "steady")
     assert len(msgs) == 1 and "Is a directory" in msgs[0] and "ending all ranks" in msgs[0], pr.stderr[-2000:]
-    assert pr.stdout == ""
+    assert pr.stdout == ""             # MPI_Abort ends the ranks: no answer is printed
     assert pr.seconds < 60, f"took {pr.seconds:.1f} s"
     assert not [p for p in out.iterdir() if p.name.startswith(".steady.")], "no staging directory left"
     assert not (out / "steady.json").exists()
@@ -546,7 +550,9 @@ def test_mpi_ctrl_c_one_line_naming_the_checkpoint(tmp_path):
     finally:
         if p.poll() is None:
             p.kill()
-    assert p.returncode != 0 and stdout == "" and "Traceback" not in stderr
+    # Open MPI 4: rank 0 answers (130); Open MPI 5 kills the ranks first: nothing
+    assert p.returncode != 0 and "Traceback" not in stderr
+    assert stdout == "" or "interrupted" in json_failure(stdout, 130)["error"]
     strict_json((out / "checkpoint" / "state.json").read_text())
     if _openmpi_major() >= 5:
         # Open MPI 5's mpirun (PRRTE) ends the ranks itself on Ctrl-C without waiting for them to

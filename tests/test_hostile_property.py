@@ -26,6 +26,7 @@ import pytest
 hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
+from conftest import json_failure
 
 FEGRAN = [sys.executable, "-m", "fegran"]
 TIMEOUT = 90                 # seconds per command line; every valid draw is a tiny problem (a few s)
@@ -127,7 +128,10 @@ def check_outcome(argv, names, tmp):
         given_names = set(names) | {"L", "f", "delta", "nx", "ny", "t-end", "out", "resume"}   # (+ defaults)
         assert any(f"{n} must be" in msg or f"--{n}" in msg or f"{n.replace('-', '_')} must be" in msg
                    for n in given_names) or "argument" in msg, where
-        assert pr.stdout == "", where
+        if "--json" in argv:
+            assert msg == json_failure(pr.stdout, 2)["error"], where
+        else:
+            assert pr.stdout == "", where
     else:
         out = strict(pr.stdout)
         assert out.get("converged") is False and out.get("error"), where

@@ -16,6 +16,7 @@ import sys
 import pytest
 
 from pngcheck import assert_png
+from conftest import json_failure
 
 # 2 L values, the paper's L at the top end (so no extra marked point is computed)
 SMALL = ["--L-min", "1250", "--L-max", "12500", "--nL", "2", "--nf", "8", "--delta-c", "1.28,3"]
@@ -147,7 +148,7 @@ def test_cache_resumes(small, tmp_path):
 def test_bad_input_exits_2_nothing_written(tmp_path, bad, name):
     r = _cli(["--L-min", "100", "--L-max", "1000", "--nL", "3", *bad, "--out", "out", "--json"], tmp_path)
     assert r.returncode == 2, (bad, r.stderr)
-    assert f"{name} must be" in r.stderr and r.stdout == ""
+    assert f"{name} must be" in r.stderr and f"{name} must be" in json_failure(r.stdout, 2)["error"]
     assert not (tmp_path / "out").exists()
 
 

@@ -26,6 +26,7 @@ from fegran.base.io import msh_to_xdmf, read_fields, read_json, read_mesh, write
 from fegran.base.mesh import grade
 from fegran.steady.problem import SteadyProblem
 from fegran.steady.solver import SteadySolver, amplitude_scalar
+from conftest import json_failure
 
 #: the checks of the real-space multiplier run where the stack has one (dolfinx >= 0.9 with scifem)
 needs_real_space = pytest.mark.skipif(not has_real_space(), reason="this stack has no real function space "
@@ -441,7 +442,7 @@ def test_cli_bad_input_exits_2_and_writes_nothing(tmp_path, argv, name):
     out = tmp_path / "out"
     pr = _cli(argv + ["--out", str(out), "--json"])
     assert pr.returncode == 2
-    assert name in pr.stderr and pr.stdout == ""
+    assert name in pr.stderr and name in json_failure(pr.stdout, 2)["error"]
     assert not out.exists()
 
 

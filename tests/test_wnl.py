@@ -21,6 +21,7 @@ from fegran.strip.shooting import shoot
 from fegran.strip.stability import instability_interval, sigma_min
 from fegran.wnl.coefficients import (B_curve, galerkin_check,
                         wnl_coefficients)
+from conftest import json_failure
 
 L = 12500.0
 GROSS = get_crs("grossman")
@@ -197,7 +198,8 @@ def test_cli_wnl_subcritical_null_and_stable_exit(fegran_cmd):
     d = json.loads(p.stdout)
     assert d["bifurcation"] == "subcritical" and d["yc_coefficient"] is None
     p = subprocess.run(fegran_cmd + ["wnl", "--f", "0.0378", "--json"], capture_output=True, text=True, timeout=120)
-    assert p.returncode == 2 and "instability interval" in p.stderr and p.stdout == ""
+    assert p.returncode == 2 and "instability interval" in p.stderr
+    assert "instability interval" in json_failure(p.stdout, 2)["error"]
 
 
 def test_cli_wnl_curve(fegran_cmd, tmp_path):

@@ -66,8 +66,14 @@ def _rank() -> int:
         return 0
 
 
+#: set by :func:`emit`: the command printed its answer (on failure too: exit 3 carries the history)
+_emitted = False
+
+
 def emit(args, result: dict, human: Optional[Callable[[dict], str]] = None) -> None:
     """Print the result: one JSON object with ``--json``, else a short human summary (rank 0)."""
+    global _emitted
+    _emitted = True
     if _rank() != 0:
         return
     if getattr(args, "json", False):
@@ -82,8 +88,18 @@ def emit(args, result: dict, human: Optional[Callable[[dict], str]] = None) -> N
     sys.stdout.flush()
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, remembering its one error line for the ``--json`` answer (subparsers inherit the class)."""
+
+    last_error: Optional[str] = None
+
+    def error(self, message: str):
+        _Parser.last_error = f"{self.prog}: error: {message}"
+        super().error(message)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="fegran", description=__doc__.splitlines()[0])
+    p = _Parser(prog="fegran", description=__doc__.splitlines()[0])
     from fegran import __version__
     p.add_argument("--version", action="version", version=f"fegran {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
@@ -151,15 +167,49 @@ def configure_logging(verbose: bool = False) -> None:
     log.setLevel(logging.DEBUG if verbose else (logging.INFO if _rank() == 0 else logging.WARNING))
 
 
+def _json_failure(code: int, msg: Optional[str]) -> None:
+    """``--json`` answers every failure with one JSON object on stdout (rank 0), as it answers success."""
+    from fegran.cli.guard import failure_json
+
+    if _rank() == 0:
+        sys.stdout.write(dumps(failure_json(code, msg)) + "\n")
+        sys.stdout.flush()
+
+
 def main(argv: Optional[List[str]] = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:         # argparse refused the command line (its message is on stderr)
+        if e.code not in (0, None) and "--json" in argv:
+            _json_failure(int(e.code) if isinstance(e.code, int) else 2,
+                          _Parser.last_error or "invalid command line (see stderr)")
+        raise
     configure_logging(getattr(args, "verbose", False))
-    from fegran.cli.guard import check_parsed, run_command
+    from fegran.cli import guard
 
-    check_parsed(args, f"fegran {args.command}")
+    prog = f"fegran {args.command}"
+    guard.last_failure = None
+    try:
+        guard.check_parsed(args, prog)
+    except SystemExit as e:
+        if getattr(args, "json", False):
+            _json_failure(int(e.code), (guard.last_failure or (e.code, None))[1])
+        raise
     # every failure, on any rank, ends every rank with one exit code and one message (fegran.cli.guard)
-    code = run_command(args.func, args, f"fegran {args.command}")
+    code = run_command_json(guard, args, prog)
     if code == 2:
         raise SystemExit(2)         # as argparse does for bad input
+    return code
+
+
+def run_command_json(guard, args, prog: str) -> int:
+    """:func:`fegran.cli.guard.run_command`, then the ``--json`` object of a failure that printed none
+    (a non-converged solve usually prints its own, with the residual history, through :func:`emit`)."""
+    global _emitted
+    _emitted = False
+    code = guard.run_command(args.func, args, prog)
+    if code != 0 and not _emitted and getattr(args, "json", False):
+        _json_failure(code, (guard.last_failure or (code, None))[1])
     return code

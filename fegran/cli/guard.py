@@ -68,6 +68,18 @@ def classify(exc: BaseException, prog: str):
     return EXIT_INTERNAL, f"{tb}{prog}: internal error (a bug in fegran): {type(exc).__name__}: {exc}"
 
 
+#: ``(exit code, message)`` of the last failed :func:`run_command` on this rank (rank 0 holds the one
+#: message of an MPI run); :func:`fegran.cli.main` turns it into the ``--json`` answer of a failure
+last_failure: Optional[tuple] = None
+
+
+def failure_json(code: int, msg: Optional[str]) -> dict:
+    """The one JSON object ``--json`` prints for a run that ends with ``code`` and printed no answer itself
+    (exit 2, 1 or 130; a non-converged solve, exit 3, prints its own object with the history)."""
+    text = (msg or "").strip().splitlines()
+    return {"ok": False, "exit_code": int(code), "error": text[-1] if text else f"failed with exit code {code}"}
+
+
 def _say(msg: Optional[str]) -> None:
     if msg:
         sys.stderr.write(msg.rstrip("\n") + "\n")
@@ -87,6 +99,7 @@ def run_command(func: Callable, args, prog: str) -> int:
         except BaseException as e:       # noqa: B902 (SIGINT, SystemExit included: one clean line)
             code, msg = classify(e, prog)
             _say(msg)
+            _remember(code, msg)
             return code
         finally:
             release_locks()
@@ -124,18 +137,27 @@ def run_command(func: Callable, args, prog: str) -> int:
     total = int(worst[0])
     if total != 0:
         msgs = gcomm.allgather(msg)
+        one = next((m for m in msgs if m), None)
         if world.rank == 0:
-            _say(next((m for m in msgs if m), None))
+            _say(one)
+        _remember(total, one)
     release_locks()
     gcomm.Free()
     return total
+
+
+def _remember(code: int, msg: Optional[str]) -> None:
+    global last_failure
+    last_failure = (code, msg) if code != 0 else None
 
 
 def check_parsed(args, prog: str, lists=("only", "deltas")) -> None:
     """argparse turns a value ``--`` (``--a=--``) into an empty list: refuse it like any bad value (exit 2)."""
     for k, v in vars(args).items():
         if isinstance(v, list) and k not in lists:
-            _say(f"{prog}: error: argument --{k.replace('_', '-')}: expected one value, got {v!r}")
+            msg = f"{prog}: error: argument --{k.replace('_', '-')}: expected one value, got {v!r}"
+            _say(msg)
+            _remember(EXIT_INPUT, msg)
             raise SystemExit(EXIT_INPUT)
 
 
