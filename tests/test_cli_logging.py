@@ -22,7 +22,8 @@ def test_main_twice_one_handler_root_untouched(capsys):
     for _ in range(3):
         assert cli.main(["strip", "--L", "12500", "--f", "0.03", "--json"]) == 0
     capsys.readouterr()
-    assert len(logging.getLogger("fegran").handlers) == 1
+    # fegran's own handler once (other tests may have added pytest's capture handlers to the logger)
+    assert sum(isinstance(h, cli._Stderr) for h in logging.getLogger("fegran").handlers) == 1
     assert root.level == level and root.handlers == handlers
 
 

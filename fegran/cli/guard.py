@@ -106,7 +106,7 @@ def run_command(func: Callable, args, prog: str) -> int:
     import numpy as np
 
     gcomm = world.Dup()                  # private: never mixes with the computation's collectives
-    code, msg = 0, None
+    code, msg, said = 0, None, None
     try:
         code = int(func(args) or 0)
     except BaseException as e:           # noqa: B902
@@ -118,7 +118,7 @@ def run_command(func: Callable, args, prog: str) -> int:
             release_locks()
             if world.rank == 0:
                 _say(msg)
-            msg = None
+            said, msg = msg, None
     mine = np.array([code], dtype="i")
     worst = np.zeros(1, dtype="i")
     req = gcomm.Iallreduce(mine, worst, op=MPI.MAX)
@@ -140,7 +140,7 @@ def run_command(func: Callable, args, prog: str) -> int:
         one = next((m for m in msgs if m), None)
         if world.rank == 0:
             _say(one)
-        _remember(total, one)
+        _remember(total, one or said)
     release_locks()
     gcomm.Free()
     return total
