@@ -198,18 +198,13 @@ def main(argv: Optional[List[str]] = None) -> int:
             _json_failure(int(e.code), (guard.last_failure or (e.code, None))[1])
         raise
     # every failure, on any rank, ends every rank with one exit code and one message (fegran.cli.guard)
-    code = run_command_json(guard, args, prog)
-    if code == 2:
-        raise SystemExit(2)         # as argparse does for bad input
-    return code
-
-
-def run_command_json(guard, args, prog: str) -> int:
-    """:func:`fegran.cli.guard.run_command`, then the ``--json`` object of a failure that printed none
-    (a non-converged solve usually prints its own, with the residual history, through :func:`emit`)."""
     global _emitted
     _emitted = False
     code = guard.run_command(args.func, args, prog)
+    # the --json answer of a failure that printed none (a non-converged solve usually prints its own,
+    # with the residual history, through emit)
     if code != 0 and not _emitted and getattr(args, "json", False):
         _json_failure(code, (guard.last_failure or (code, None))[1])
+    if code == 2:
+        raise SystemExit(2)         # as argparse does for bad input
     return code

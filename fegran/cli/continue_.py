@@ -28,7 +28,6 @@ because Newton failed down to the smallest step.
 from __future__ import annotations
 
 import argparse
-import math
 import time
 from pathlib import Path
 
@@ -77,7 +76,7 @@ def register(subparsers) -> None:
 def _validate(args):
     """Every input check before anything is built or written (ParameterError: exit code 2)."""
     from fegran.base.errors import ParameterError, require_positive
-    from fegran.cli.guard import check_memory, check_out_dir, check_petsc_options, require_delta
+    from fegran.cli.guard import check_box_mesh, check_memory, check_out_dir, check_petsc_options, require_delta
     from fegran.strip.shooting import check_f
 
     crs, L = crs_and_L(args)
@@ -88,11 +87,7 @@ def _validate(args):
     require_delta("delta-stop", b)
     if not b > a:
         raise ParameterError("delta-stop", b, f"> delta-start = {a:g}")
-    for name in ("nx", "ny"):
-        if getattr(args, name) < 2:
-            raise ParameterError(name, getattr(args, name), "an integer >= 2")
-    if not (math.isfinite(args.beta) and 0 <= args.beta <= 10):
-        raise ParameterError("beta", args.beta, "in [0, 10]")
+    check_box_mesh(args)
     for name in ("ds", "ds_max", "max_delta_step", "yc_first"):
         require_positive(name.replace("_", "-"), getattr(args, name))
     if args.ds > args.ds_max:

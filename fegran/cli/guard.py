@@ -344,6 +344,15 @@ def require_finite(name: str, value: float, lo: float = -math.inf, hi: float = m
 DELTA_RANGE = (1e-3, 1e3)
 
 
+def check_box_mesh(args) -> None:
+    """``--nx``, ``--ny`` (cells, >= 2) and ``--beta`` (grading, in [0, 10]) of the 2D commands."""
+    for name in ("nx", "ny"):
+        if getattr(args, name) < 2:
+            raise ParameterError(name, getattr(args, name), "an integer >= 2")
+    if not (math.isfinite(args.beta) and 0 <= args.beta <= 10):
+        raise ParameterError("beta", args.beta, "in [0, 10]")
+
+
 def require_delta(name: str, value: float) -> float:
     lo, hi = DELTA_RANGE
     return require_finite(name, value, lo, hi, f"in [{lo:g}, {hi:g}] (the aspect ratio L_y/L_x)")

@@ -63,17 +63,13 @@ def register(subparsers) -> None:
 def _validate(args):
     """Every input check before anything is built or written (ParameterError: exit code 2)."""
     from fegran.base.errors import ParameterError, require_positive
-    from fegran.cli.guard import check_memory, check_out_dir, check_petsc_options, require_delta
+    from fegran.cli.guard import check_box_mesh, check_memory, check_out_dir, check_petsc_options, require_delta
     from fegran.strip.shooting import check_f
 
     crs, L = crs_and_L(args)
     check_f(L, args.f, crs)
     require_delta("delta", require_positive("delta", args.delta))
-    for name in ("nx", "ny"):
-        if getattr(args, name) < 2:
-            raise ParameterError(name, getattr(args, name), "an integer >= 2")
-    if not (math.isfinite(args.beta) and 0 <= args.beta <= 10):
-        raise ParameterError("beta", args.beta, "in [0, 10]")
+    check_box_mesh(args)
     if args.j_max is not None and not 0 <= args.j_max <= 64:
         raise ParameterError("j-max", args.j_max, "in [0, 64]")
     try:

@@ -55,7 +55,8 @@ def register(subparsers) -> None:
 def _validate(args):
     """All input checks, before anything is built or written (exit code 2 via ParameterError)."""
     from fegran.base.errors import ParameterError, require_positive
-    from fegran.cli.guard import check_memory, check_mesh_file, check_out_dir, check_petsc_options, require_delta
+    from fegran.cli.guard import (check_box_mesh, check_memory, check_mesh_file, check_out_dir, check_petsc_options,
+                                  require_delta)
     from fegran.steady.solver import check_multiplier
     from fegran.strip.shooting import check_f
 
@@ -63,11 +64,7 @@ def _validate(args):
     check_f(L, args.f, crs)
     require_positive("delta", args.delta)
     require_delta("delta", args.delta)
-    for name in ("nx", "ny"):
-        if getattr(args, name) < 2:
-            raise ParameterError(name, getattr(args, name), "an integer >= 2")
-    if not (math.isfinite(args.beta) and 0 <= args.beta <= 10):
-        raise ParameterError("beta", args.beta, "in [0, 10]")
+    check_box_mesh(args)
     if not math.isfinite(args.perturb):
         raise ParameterError("perturb", args.perturb, "finite")
     check_multiplier(args.multiplier)

@@ -37,7 +37,7 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from fegran.base.errors import ConvergenceError, ParameterError
-from fegran.continuation.driver import DeltaContinuation
+from fegran.continuation.driver import DeltaContinuation, check_delta_range
 from fegran.continuation.pitchforks import (LateralPitchfork, PitchforkFinder, lateral_amplitude,
                                            lateral_amplitude_scalar, predicted_pitchforks)
 from fegran.continuation.records import Branch, BranchPoint, Pitchfork, State
@@ -137,11 +137,7 @@ def locate_stability_change(cont: DeltaContinuation, xa: State, xb: State, k: in
 def bifurcation_diagram(problem, delta_start: float, delta_stop: float, m_max: Optional[int] = None,
                         locate_changes: bool = True, **cont_kwargs) -> Diagram:
     """Strip, all pitchforks up to ``delta_stop``, their branches, and the stability changes on them (docstring)."""
-    for name, v in (("delta_start", delta_start), ("delta_stop", delta_stop)):
-        if not (math.isfinite(v) and v > 0):
-            raise ParameterError(name, v, "> 0")
-    if not delta_stop > delta_start:
-        raise ParameterError("delta_stop", delta_stop, f"> delta_start = {delta_start}")
+    check_delta_range(delta_start, delta_stop)
     t0 = time.perf_counter()
     timings: Dict[str, float] = {}
     cont_kwargs.setdefault("stability", "quasistatic")

@@ -86,6 +86,15 @@ log = logging.getLogger("fegran")
 
 
 # --------------------------------------------------------------------------- the driver
+def check_delta_range(delta_start: float, delta_stop: float) -> None:
+    """``0 < delta_start < delta_stop``, both finite (ParameterError otherwise)."""
+    for name, v in (("delta_start", delta_start), ("delta_stop", delta_stop)):
+        if not (math.isfinite(v) and v > 0):
+            raise ParameterError(name, v, "> 0")
+    if not delta_stop > delta_start:
+        raise ParameterError("delta_stop", delta_stop, f"> delta_start = {delta_start}")
+
+
 class DeltaContinuation:
     """Pseudo-arclength continuation in Delta, pitchfork location and branch switching (module docstring).
 
@@ -503,11 +512,7 @@ class DeltaContinuation:
     # -- everything ----------------------------------------------------------------------------
     def run(self, delta_start: float, delta_stop: float, branches: Sequence[int] = (+1, -1)) -> ContinuationResult:
         """Strip branch from ``delta_start`` to ``delta_stop``, its pitchfork, and the broken branches ``branches``."""
-        for name, v in (("delta_start", delta_start), ("delta_stop", delta_stop)):
-            if not (math.isfinite(v) and v > 0):
-                raise ParameterError(name, v, "> 0")
-        if not delta_stop > delta_start:
-            raise ParameterError("delta_stop", delta_stop, f"> delta_start = {delta_start}")
+        check_delta_range(delta_start, delta_stop)
         t0 = time.perf_counter()
         strip, x0 = self.strip_branch(delta_start, delta_stop)
         pf = self.locate_pitchfork(strip, x0)
