@@ -75,18 +75,27 @@ def locate_dofs_geometrical(V, marker):
 
 # -- used by fegran.evolve and fegran.figures.evolution --------------------------
 def mixed_lagrange_space(mesh, n: int, degree: int = 1):
-    """Mixed space of ``n`` scalar Lagrange fields of one degree.
+    """Mixed space of ``n`` scalar Lagrange fields of one degree."""
+    return mixed_space(mesh, [("Lagrange", degree, None)] * n)
 
-    0.5: ``FunctionSpace(mesh, ufl.MixedElement([...]))``; 0.9:
-    ``functionspace(mesh, basix.ufl.mixed_element([...]))``.
+
+def mixed_space(mesh, parts):
+    """Mixed space of ``parts = [(family, degree, shape)]`` (``shape`` None: scalar, ``(2,)``: a 2-vector).
+
+    0.5: ``FunctionSpace(mesh, ufl.MixedElement([...]))`` with ``ufl.VectorElement(.., dim=2)``;
+    0.9: ``functionspace(mesh, basix.ufl.mixed_element([...]))`` with ``element(.., shape=(2,))``.
+    A vector part may have more components than the mesh has dimensions (the
+    lateral modes of :mod:`fegran.evolve.dispersion` carry a y-momentum on a 1D mesh).
     """
     if OLD:
         import ufl
-        el = ufl.FiniteElement("Lagrange", mesh.ufl_cell(), degree)
-        return dolfinx.fem.FunctionSpace(mesh, ufl.MixedElement([el] * n))
+        els = [ufl.FiniteElement(fam, mesh.ufl_cell(), deg) if shape is None
+               else ufl.VectorElement(fam, mesh.ufl_cell(), deg, dim=shape[0]) for fam, deg, shape in parts]
+        return dolfinx.fem.FunctionSpace(mesh, ufl.MixedElement(els))
     import basix.ufl
-    el = basix.ufl.element("Lagrange", mesh.basix_cell(), degree)
-    return dolfinx.fem.functionspace(mesh, basix.ufl.mixed_element([el] * n))
+    els = [basix.ufl.element(fam, mesh.basix_cell(), deg, shape=shape) if shape is not None
+           else basix.ufl.element(fam, mesh.basix_cell(), deg) for fam, deg, shape in parts]
+    return dolfinx.fem.functionspace(mesh, basix.ufl.mixed_element(els))
 
 
 def vtk_mesh(V):

@@ -1,6 +1,7 @@
-"""``fegran evolve``: time-dependent friction-dominated hydrodynamics (the paper's Figs. 2-4).
+"""``fegran evolve``: time-dependent hydrodynamics (the paper's Figs. 2-4), friction-dominated or inertial.
 
-Runs the theta scheme of :mod:`fegran.evolve` from the strip (or uniform)
+Runs the theta scheme (``--model friction``, the default: momentum without inertia;
+``--model inertial --tau EPS``: density, mass flux and temperature) of :mod:`fegran.evolve` from the strip (or uniform)
 density plus seeded noise, to ``--t-end`` or until the density's relative
 rate of change ``||nt^{k+1} - nt^k||_2/(dt ||nt^{k+1}||_2)`` stays below
 ``--steady-tol`` for three consecutive steps (``--until-steady``).  Writes into
@@ -31,6 +32,9 @@ def _config(args):
     # beyond these the run does not end in practice (dt is driven to dt_min): refused, not a silent hang
     require_finite("D", require_positive("D", args.D), 0.0, 1e6, "in (0, 1e6] (friction mobility)")
     require_finite("rtol", args.rtol, 1e-8, 1.0, "in [1e-8, 1] (local-error tolerance)")
+    if args.model == "inertial":
+        require_finite("tau", args.tau, 1e-6, 1e8, "in [1e-6, 1e8] (friction time, units of t_0)")
+        require_finite("upwind", args.upwind, 0.0, 1.0, "in [0, 1] (1: upwind momentum flux, 0: central)")
     for name in ("nx", "ny"):
         v = getattr(args, name)
         if v is not None and v < 2:
@@ -38,7 +42,8 @@ def _config(args):
     cfg = EvolveConfig(L=L, f=args.f, delta=delta, crs=crs, nx=args.nx, ny=args.ny, beta=args.beta,
                        theta=args.theta, D=args.D, init=args.init, noise=args.noise, seed=args.seed,
                        dt0=args.dt0, dt_max=args.dt_max, rtol=args.rtol, adaptive=not args.fixed_dt,
-                       init_mode=args.init_mode, init_amplitude=args.init_amplitude)
+                       init_mode=args.init_mode, init_amplitude=args.init_amplitude, model=args.model,
+                       tau=args.tau, upwind=args.upwind)
     return cfg.validate()
 
 
@@ -127,7 +132,8 @@ def cmd_evolve(args) -> int:
                                            title=f"L={args.L:g}, f={args.f:g}, Delta={args.delta:g}"))
     d["series"] = d["series_csv"]
     d.update({"L": float(args.L), "L_crs": cfg.L, "f": cfg.f, "delta": cfg.delta, "crs": cfg.crs.name,
-              "nx": cfg.nx, "ny": cfg.ny, "theta": cfg.theta, "seed": cfg.seed})
+              "nx": cfg.nx, "ny": cfg.ny, "theta": cfg.theta, "seed": cfg.seed, "model": cfg.model,
+              "tau": cfg.tau if cfg.model == "inertial" else None})
     if cfg.init_mode is not None:       # the mode's amplitude in the series: its fitted rate
         d["mode"] = _mode_fit(runner, evo, cfg)
     d.pop("snapshots")
@@ -174,7 +180,8 @@ def _failure(runner, cfg, args, e) -> dict:
             "checkpoint": e.path, "series": str(Path(args.out) / "series.csv") if runner.series else None,
             "Yc_last": last.get("Yc"), "z_min_last": last.get("z_min"), "mass_drift": runner.max_drift,
             "L": float(args.L), "L_crs": cfg.L, "f": cfg.f, "delta": cfg.delta, "crs": cfg.crs.name,
-            "nx": cfg.nx, "ny": cfg.ny, "theta": cfg.theta, "seed": cfg.seed, "config": cfg.to_dict()}
+            "nx": cfg.nx, "ny": cfg.ny, "theta": cfg.theta, "seed": cfg.seed, "model": cfg.model,
+            "tau": cfg.tau if cfg.model == "inertial" else None, "config": cfg.to_dict()}
 
 
 def register(subparsers) -> None:
@@ -194,6 +201,13 @@ def register(subparsers) -> None:
     p.add_argument("--beta", type=float, default=3.0, help="x-grading of the mesh")
     p.add_argument("--theta", type=float, default=1.0, help="theta of the scheme: 1 backward Euler, 0.5 Crank-Nicolson")
     p.add_argument("--D", type=float, default=1.0, help="friction mobility D (steady states do not depend on it)")
+    p.add_argument("--model", choices=["friction", "inertial"], default="friction",
+                   help="friction: momentum without inertia, v = -D grad p/n; inertial: the paper's equations, "
+                        "eps (dv/dt + v.grad v) = -D grad p/n - v with eps = --tau (docs/evolve.md)")
+    p.add_argument("--tau", type=float, default=1000.0,
+                   help="--model inertial: friction time eps = tau/t_0 (tau -> 0 at fixed D is the friction model)")
+    p.add_argument("--upwind", type=float, default=1.0,
+                   help="--model inertial: upwind share of the momentum-advection flux (1 upwind, 0 central)")
     p.add_argument("--init", choices=["strip", "uniform"], default="strip", help="initial density before noise")
     p.add_argument("--noise", type=float, default=1e-2, help="RMS relative amplitude of the initial noise")
     p.add_argument("--seed", type=int, default=0, help="noise seed")

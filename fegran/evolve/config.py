@@ -14,6 +14,9 @@ from fegran.strip.shooting import check_f
 
 PathLike = Union[str, Path]
 
+#: the time-dependent models (fegran.evolve.forms)
+MODELS = ("friction", "inertial")
+
 
 @dataclass
 class EvolveConfig:
@@ -51,6 +54,14 @@ class EvolveConfig:
     nt_jam: float = 0.995        #: onset of the jamming pressure (close-packing safeguard)
     p_floor: float = 1e-3        #: thermal pressure floor of jammed cores, in units of 1/(L lam_strip)
     newton_max_it: int = 15
+    #: "friction" (momentum without inertia, v = -D grad p/nt) or "inertial" (docs/evolve.md)
+    model: str = "friction"
+    #: inertial model: the friction time eps = tau/t_0 (the friction model is its limit tau -> 0 at fixed D)
+    tau: float = 1000.0
+    #: inertial model: upwind share of the momentum-advection flux (1: upwind, 0: central)
+    upwind: float = 1.0
+    #: no inelastic loss and no driving-wall heat flux: a closed elastic gas (verification)
+    closed: bool = False
 
     def __post_init__(self):
         if self.ny is None:
@@ -86,6 +97,12 @@ class EvolveConfig:
             raise ParameterError("p_floor", self.p_floor, "in [0, 0.1)")
         if not (0.9 <= self.nt_jam < 1.0):
             raise ParameterError("nt_jam", self.nt_jam, "in [0.9, 1)")
+        if self.model not in MODELS:
+            raise ParameterError("model", self.model, f"one of {', '.join(MODELS)}")
+        if not (math.isfinite(self.tau) and 1e-6 <= self.tau <= 1e8):
+            raise ParameterError("tau", self.tau, "in [1e-6, 1e8] (friction time, units of t_0)")
+        if not (0.0 <= self.upwind <= 1.0):
+            raise ParameterError("upwind", self.upwind, "in [0, 1] (1: upwind flux, 0: central)")
         if not (0.0 <= self.beta <= 10.0):
             raise ParameterError("beta", self.beta, "in [0, 10]")
         return self

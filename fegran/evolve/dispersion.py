@@ -67,7 +67,7 @@ from fegran.base.errors import ConvergenceError, ParameterError, require_positiv
 from fegran.base.mesh import driving_wall_tags, graded_interval
 from fegran.constitutive.relations import CRSet, get_crs
 from fegran.strip.shooting import StripState, check_f, shoot
-from fegran.evolve.forms import FrictionForms
+from fegran.evolve.forms import FrictionForms, InertialForms
 
 log = logging.getLogger("fegran.evolve")
 _LU = "mumps" if PETSc.Sys.hasExternalPackage("mumps") else "superlu"
@@ -82,9 +82,27 @@ def friction_model(mesh, crs: CRSet, L: float, D: float, strip: StripState, nt_j
     return FrictionForms(crs, D=c(D), L=c(L), nt_jam=c(nt_jam), P_jam=c(P), p_floor=c(p_floor * P))
 
 
+def inertial_model(mesh, crs: CRSet, L: float, D: float, strip: StripState, tau: float = 1000.0,
+                   nt_jam: float = 0.995, p_floor: float = 1e-3) -> InertialForms:
+    """The inertial model's forms (friction time ``eps = tau``) with the constants of the 2D run."""
+    fm = friction_model(mesh, crs, L, D, strip, nt_jam=nt_jam, p_floor=p_floor)
+    require_positive("tau", tau)
+    return InertialForms(crs, D=fm.D, L=fm.L, nt_jam=fm.nt_jam, P_jam=fm.P_jam, p_floor=fm.p_floor,
+                         eps=dolfinx.fem.Constant(mesh, PETSc.ScalarType(tau)))
+
+
+#: the models by name (``EvolveConfig.model``)
+MODELS = {"friction": friction_model, "inertial": inertial_model}
+
+
 def _g0(c):
     """Gradient of a y-independent base field."""
     return ufl.as_vector([c.dx(0), 0.0])
+
+
+def _pairs(comps, grad) -> list:
+    """``(value, gradient)`` of each component; a vector component (``j``) as ``(value, None)``."""
+    return [(c, grad(c)) if len(c.ufl_shape) == 0 else (c, None) for c in comps]
 
 
 class Dispersion:
@@ -98,8 +116,8 @@ class Dispersion:
     """
 
     def __init__(self, L: float, f: float, crs: Optional[CRSet] = None, D: float = 1.0, cells: int = 400,
-                 degree: int = 1, beta: float = 3.0, model: Callable = friction_model, tol: float = 1e-12,
-                 **model_options):
+                 degree: int = 1, beta: float = 3.0, model: Union[str, Callable] = friction_model,
+                 tol: float = 1e-12, **model_options):
         crs = get_crs() if crs is None else crs
         require_positive("L", L)
         check_f(L, f, crs)
@@ -115,9 +133,14 @@ class Dispersion:
         qd = int(model_options.pop("quad_degree", 4))
         self.strip = shoot(L, f, crs)
         self.mesh = graded_interval(cells, beta, comm=MPI.COMM_SELF)
+        if isinstance(model, str):
+            if model not in MODELS:
+                raise ParameterError("model", model, f"one of {', '.join(MODELS)}")
+            model = MODELS[model]
         self.model = model(self.mesh, crs, L, D, self.strip, **model_options)
         n = self.model.n_fields
-        self.W = compat.mixed_lagrange_space(self.mesh, n, 1)
+        elements = getattr(self.model, "elements", None)
+        self.W = compat.mixed_space(self.mesh, elements() if elements else [("Lagrange", 1, None)] * n)
         self.dx = ufl.Measure("dx", domain=self.mesh, metadata={"quadrature_degree": qd})
         self.dxL = compat.vertex_measure(self.mesh)
         self.ds = ufl.Measure("ds", domain=self.mesh, subdomain_data=driving_wall_tags(self.mesh),
@@ -143,9 +166,9 @@ class Dispersion:
         self.u0.x.array[self.map_n] *= self.f / dolfinx.fem.assemble_scalar(mass)
         u_old = dolfinx.fem.Function(W)
         dt = dolfinx.fem.Constant(self.mesh, PETSc.ScalarType(1.0))
-        U = [(c, _g0(c)) for c in ufl.split(self.u0)]
-        Uo = [(c, _g0(c)) for c in ufl.split(u_old)]
-        T = [(c, _g0(c)) for c in ufl.TestFunctions(W)]
+        U = _pairs(ufl.split(self.u0), _g0)
+        Uo = _pairs(ufl.split(u_old), _g0)
+        T = _pairs(ufl.TestFunctions(W), _g0)
         R = (fm.storage(U, T) - fm.storage(Uo, T) + dt * fm.algebraic(U, T)) * self.dxL \
             + dt * fm.operators(U, T, self.dx, self.dxL, self.ds)
         Rf = dolfinx.fem.form(R)
@@ -201,8 +224,11 @@ class Dispersion:
         fm, W, k = self.model, self.W, self.k
         du = dolfinx.fem.Function(W)              # zero: the linearisation point is u0
         gk = lambda c: ufl.as_vector([c.dx(0), k * c])
-        U = [(c0 + c1, _g0(c0) + gk(c1)) for c0, c1 in zip(ufl.split(self.u0), ufl.split(du))]
-        T = [(c, gk(c)) for c in ufl.TestFunctions(W)]
+        # a vector field (the inertial model's j) stands for (jx(x) cos(k y), -jy(x) sin(k y)), the
+        # convention of the gradient [c', k c] of c(x) cos(k y): then j.grad(phi) averages to (jx phi' + k jy phi)/2
+        U = [(c0 + c1, _g0(c0) + gk(c1)) if len(c0.ufl_shape) == 0 else (c0 + c1, None)
+             for c0, c1 in zip(ufl.split(self.u0), ufl.split(du))]
+        T = _pairs(ufl.TestFunctions(W), gk)
         trial = ufl.TrialFunction(W)
         a = fm.operators(U, T, self.dx, self.dxL, self.ds) + fm.algebraic(U, T) * self.dxL
         m = fm.storage(U, T) * self.dxL
@@ -239,7 +265,11 @@ class Dispersion:
         pc.setType("lu")
         pc.setFactorSolverType(_LU)          # a pivoting LU: A - tau B has zero diagonal entries
         eps.setTolerances(self.tol, 1000)
-        eps.solve()
+        try:
+            eps.solve()
+        except PETSc.Error as e:     # e.g. LAPACK's reordering of a dense cluster of weakly damped sound modes
+            eps.destroy()
+            raise ConvergenceError(f"SLEPc failed at target {tau:g} (PETSc error {e.ierr})", history=[tau]) from None
         vr, vi = self.A.createVecRight(), self.A.createVecRight()
         out = []
         for i in range(eps.getConverged()):
@@ -280,7 +310,9 @@ class Dispersion:
             below = lead < tau
             if below and lead_prev is not None:
                 change = abs(lead - lead_prev)
-                if change <= 1e-9 * abs(lead) + 1e-11 * scale or (below_prev and change <= 1e-6 * abs(lead)):
+                # (a complex leading pair -- sound, in the inertial model -- has its real part only to
+                # ~tol |sigma - tau|, i.e. relative to |sigma|, not to its real part)
+                if change <= 1e-9 * abs(lead) + 1e-11 * scale or (below_prev and change <= 1e-6 * abs(pairs[0][0])):
                     break
             lead_prev, below_prev = lead, below
             # next target just above the leading rate: shift-invert is accurate to ~tol |sigma - tau|
@@ -375,8 +407,8 @@ class Dispersion:
         Vn, _ = self.W.sub(0).collapse()
         x = Vn.tabulate_dof_coordinates()[:, 0]
         o = np.argsort(x)
-        maps = [np.asarray(self.W.sub(i).collapse()[1], dtype=np.int32) for i in range(self.model.n_fields)]
         names = getattr(self.model, "names", tuple(f"u{i}" for i in range(self.model.n_fields)))
+        maps = [np.asarray(self.W.sub(i).collapse()[1], dtype=np.int32) for i in range(len(names))]
         out = {"x": x[o], "base": {nm: self.u0.x.array[mp][o] for nm, mp in zip(names, maps)}}
         if k is not None:
             (s, v), = self.eigenpairs(k, 1)
@@ -384,6 +416,13 @@ class Dispersion:
             v = v / rel[np.argmax(np.abs(rel))]
             out["mode"] = {nm: v[mp].real[o] for nm, mp in zip(names, maps)}
             out["sigma"] = s
+            if len(names) < self.model.n_fields:      # the vector field j (DG0): by cell, in x order
+                Vj, mj = self.W.sub(len(names)).collapse()
+                xc = Vj.tabulate_dof_coordinates()[:, 0]
+                oc = np.argsort(xc)
+                jj = v[np.asarray(mj, dtype=np.int32)].real.reshape(-1, 2)
+                out["x_cell"] = xc[oc]
+                out["mode"]["jx"], out["mode"]["jy"] = jj[oc, 0], jj[oc, 1]
         return out
 
     def mode_shape(self, k: float):
@@ -397,4 +436,4 @@ class Dispersion:
         return x[o], dn[o]
 
 
-__all__ = ["Dispersion", "friction_model"]
+__all__ = ["Dispersion", "friction_model", "inertial_model", "MODELS"]

@@ -48,6 +48,8 @@ class FrictionForms:
     nt_jam: Any
     P_jam: Any
     p_floor: Any
+    #: factor of the driving-wall flux (None: 1); 0 with ``L = 0`` is a closed elastic gas
+    drive: Any = None
 
     n_fields = 3
     names = ("nt", "pi", "q")
@@ -69,7 +71,7 @@ class FrictionForms:
 
     def fields(self, u: Sequence[Field]) -> dict:
         """Derived fields of ``u = ((nt, grad nt), (pi, grad pi), (q, grad q))``."""
-        (nt, g_nt), (pi, g_pi), (q, g_q) = u
+        (nt, g_nt), (pi, g_pi), (q, g_q) = u[:3]
         p = ufl.exp(pi)
         zv = ufl.variable(1.0 / nt)
         t, F, Q, H = self.crs.ufl(zv)
@@ -89,19 +91,19 @@ class FrictionForms:
     def storage(self, u: Sequence[Field], tests: Sequence[Field]):
         """``S(u) . chi = nt phi + E w`` (integrate with the vertex rule)."""
         c = self.fields(u)
-        (phi, _), (w, _), _ = tests
+        (phi, _), (w, _) = tests[:2]
         return c["nt"] * phi + c["E"] * w
 
     def algebraic(self, u: Sequence[Field], tests: Sequence[Field]):
         """``(q - p_j(nt)) r`` (vertex rule: ``q_i = p_j(nt_i)`` at every node)."""
-        (nt, _), _, (q, _) = u
-        _, _, (r, _) = tests
+        (nt, _), _, (q, _) = u[:3]
+        _, _, (r, _) = tests[:3]
         return (q - self.jamming_pressure(nt)) * r
 
     def operators(self, u: Sequence[Field], tests: Sequence[Field], dx, dxL, ds):
         """``G_n(u; phi) + G_E(u; w)`` of :mod:`fegran.evolve.model` (``ds`` the whole boundary measure)."""
         c = self.fields(u)
-        (_, g_phi), (w, g_w), _ = tests
+        (_, g_phi), (w, g_w) = tests[:2]
         D, L = self.D, self.L
         p, z = c["p"], c["z"]
         J = ufl.sqrt(p) * (c["F"] * c["t"] / c["t_z"]) * c["grad_p"] + p ** 1.5 * c["F"] * c["grad_z"]
@@ -112,15 +114,89 @@ class FrictionForms:
         # edge of a jammed core p drops by 1e3 across one cell, and a quadrature-point
         # p^{3/2} or grad-p work from the gas side would swamp the core node's tiny E
         GE = ufl.inner(D * (c["T"] + z * p) * gpt + J, g_w) * dx \
-            + (D * z * ufl.inner(gpt, c["grad_p"]) + L * c["loss"]) * w * dxL \
-            - ufl.sqrt(p) * c["H"] * w * ds(DRIVING_WALL)
+            + (D * z * ufl.inner(gpt, c["grad_p"]) + L * c["loss"]) * w * dxL - self.wall_flux(c, w, ds)
         return Gn + GE
+
+    def wall_flux(self, c: dict, w, ds):
+        """``∫_{x=1} p^{1/2} H(z) w ds`` (times ``drive`` if set): the heat the driving wall puts in."""
+        wall = ufl.sqrt(c["p"]) * c["H"] * w * ds(DRIVING_WALL)
+        return wall if self.drive is None else self.drive * wall
+
+
+@dataclass
+class InertialForms(FrictionForms):
+    r"""The inertial model: the friction model's fields plus the mass flux ``j = nt v`` (docs/evolve.md).
+
+    Momentum with inertia and the model friction ``-n v/tau`` (scaled, ``eps = tau/t_0``):
+
+    .. math::  \epsilon\,(\partial_t j + \nabla\cdot(j\otimes j/nt)) = -D\,\nabla(p + q) - j,
+
+    continuity ``d(nt)/dt + div j = 0`` and the same energy equation, in which
+    the friction model's ``-D grad(p + q)`` is replaced by ``j`` wherever it stands
+    for the mass flux.  ``eps -> 0`` gives ``j = -D grad(p + q)``: the friction
+    model.  ``j`` is piecewise constant (DG0): the gradient of a P1 field is, so
+    the friction limit of the continuity row is the friction model's row
+    exactly, and a steady state (``j = 0``) has ``grad(p + q) = 0`` as there.
+    The walls are impermeable weakly, as in the friction model: no boundary
+    term in the continuity row.  Fields ``u = (nt, pi, q, j)``; tests ``(phi, w, r, s)``;
+    ``j`` is passed as ``(value, None)``.
+    """
+
+    eps: Any = 1.0
+    upwind: Any = 1.0
+
+    n_fields = 4
+    names = ("nt", "pi", "q")      #: the scalar (P1) fields; j is the vector (DG0) field 3
+
+    @staticmethod
+    def elements() -> list:
+        """``(family, degree, shape)`` of the fields, for :func:`fegran.base.dolfinx_compat.mixed_space`."""
+        return [("Lagrange", 1, None)] * 3 + [("DG", 0, (2,))]
+
+    def strip_guess(self, strip, x) -> list:
+        """The friction model's guess and ``j = 0``."""
+        import numpy as np
+
+        return super().strip_guess(strip, x) + [np.zeros((2, x.shape[1]))]
+
+    def storage(self, u: Sequence[Field], tests: Sequence[Field]):
+        """``nt phi + E w + eps j.s`` (vertex rule; exact for the DG0 ``j``)."""
+        (j, _), (s, _) = u[3], tests[3]
+        return super().storage(u, tests) + self.eps * ufl.inner(j, s)
+
+    def operators(self, u: Sequence[Field], tests: Sequence[Field], dx, dxL, ds):
+        """Continuity ``-∫ j.grad phi``, energy, momentum ``∫ (D grad(p + q) + j).s`` (no advection:
+        :meth:`advection`, a facet term of the 2D run only)."""
+        c = self.fields(u)
+        (_, g_phi), (w, g_w) = tests[:2]
+        (j, _), (s, _) = u[3], tests[3]
+        L = self.L
+        p, z = c["p"], c["z"]
+        J = ufl.sqrt(p) * (c["F"] * c["t"] / c["t_z"]) * c["grad_p"] + p ** 1.5 * c["F"] * c["grad_z"]
+        Gn = -ufl.inner(j, g_phi) * dx
+        # (E + p) v = (T + z p) j and v.grad p = z j.grad p; the source terms lumped as in the friction model
+        GE = ufl.inner(-(c["T"] + z * p) * j + J, g_w) * dx \
+            + (-z * ufl.inner(j, c["grad_p"]) + L * c["loss"]) * w * dxL - self.wall_flux(c, w, ds)
+        Gj = ufl.inner(self.D * c["grad_ptot"] + j, s) * dx
+        return Gn + GE + Gj
+
+    def advection(self, u: Sequence[Field], tests: Sequence[Field], n, dS):
+        r"""``eps ∫_F (j ⊗ v).n . [s]`` over the interior facets, ``v = j/nt``: the DG0 form of
+        ``eps div(j ⊗ v)``, with the flux ``{j}(v.n) + (upwind/2)|v.n| [j]`` (``upwind = 1``:
+        the upwind flux, the standard stabilisation of a DG advection term; its numerical
+        diffusion is O(h |v|); 0: the central flux).  Quadratic in ``j``, so it does not enter the
+        linearisation about a state at rest (the dispersion relation)."""
+        (nt, _), (j, _), (s, _) = u[0], u[3], tests[3]
+        vn = ufl.inner(ufl.avg(j), n("+")) / ufl.avg(nt)       # nt is continuous: avg(v).n
+        flux = ufl.avg(j) * vn + 0.5 * self.upwind * abs(vn) * (j("+") - j("-"))
+        return self.eps * ufl.inner(flux, s("+") - s("-")) * dS
 
 
 def with_grad(u) -> list:
-    """``[(c, grad c)]`` of the components of a mixed function or of test functions (2D and 1D)."""
+    """``[(c, grad c)]`` of the components of a mixed function or of test functions (2D and 1D);
+    a vector component (the inertial model's ``j``) as ``(c, None)``."""
     comps = ufl.split(u) if not isinstance(u, (tuple, list)) else u
-    return [(c, ufl.grad(c)) for c in comps]
+    return [(c, ufl.grad(c)) if len(c.ufl_shape) == 0 else (c, None) for c in comps]
 
 
-__all__ = ["FrictionForms", "Field", "with_grad"]
+__all__ = ["FrictionForms", "InertialForms", "Field", "with_grad"]

@@ -145,7 +145,7 @@ from fegran.base.mesh import driving_wall_tags, graded_box
 from fegran.base.petsc_options import Options
 from fegran.strip.shooting import StripState, shoot
 from fegran.evolve.config import EvolveConfig
-from fegran.evolve.forms import FrictionForms, with_grad
+from fegran.evolve.forms import FrictionForms, InertialForms, with_grad
 
 log = logging.getLogger("fegran.evolve")
 
@@ -243,8 +243,10 @@ class Evolution:
         self.comm = comm
         self.crs = cfg.crs
         self.msh = graded_box(cfg.nx, cfg.ny, cfg.beta, height=cfg.delta, comm=comm)
-        # fields: density nt, log-pressure pi, nodal jamming pressure q
-        self.W = compat.mixed_lagrange_space(self.msh, 3, 1)
+        self.inertial = cfg.model == "inertial"
+        # fields: density nt, log-pressure pi, nodal jamming pressure q (P1); inertial: mass flux j (DG0)
+        self.W = compat.mixed_space(self.msh, InertialForms.elements() if self.inertial
+                                    else [("Lagrange", 1, None)] * 3)
         self.V0, self.map_n = self.W.sub(0).collapse()
         self.map_n = np.asarray(self.map_n, dtype=np.int32)
         self.map_p = np.asarray(self.W.sub(1).collapse()[1], dtype=np.int32)
@@ -253,11 +255,17 @@ class Evolution:
         self.own_n = self.map_n[self.map_n < n_owned]       # owned dofs (PETSc-local numbering)
         self.own_p = self.map_p[self.map_p < n_owned]
         self.own_q = self.map_q[self.map_q < n_owned]
+        if self.inertial:
+            self.Vj, mj = self.W.sub(3).collapse()
+            self.map_j = np.asarray(mj, dtype=np.int32)
+            self.own_j = self.map_j[self.map_j < n_owned]
         self.u = dolfinx.fem.Function(self.W)
         self.u_n = dolfinx.fem.Function(self.W)
         self.strip: StripState = shoot(cfg.L, cfg.f, cfg.crs)
         #: pressure of the strip state, 1/(L lam), the scale of the initial pressure
         self.P_strip = 1.0 / (cfg.L * self.strip.lam)
+        #: scale of the mass flux j (inertial model): the friction model's D grad p with grad p ~ P_strip
+        self.j_scale = cfg.D * self.P_strip
         self._build_forms()
         self._build_solver()
         self._build_diagnostics()
@@ -292,21 +300,40 @@ class Evolution:
         self.p_floor = dolfinx.fem.Constant(msh, sc(cfg.p_floor * self.P_strip))
 
         # the weak form is written once (fegran.evolve.forms), for the 2D gradient here
-        self.forms = FrictionForms(self.crs, D=self.D, L=self.Lc, nt_jam=self.nt_jam, P_jam=self.P_jam,
-                                   p_floor=self.p_floor)
+        if cfg.closed:                    # a closed elastic gas: no loss, no heat through the driving wall
+            self.Lc.value = 0.0
+        drive = dolfinx.fem.Constant(msh, sc(0.0)) if cfg.closed else None
+        common = dict(D=self.D, L=self.Lc, nt_jam=self.nt_jam, P_jam=self.P_jam, p_floor=self.p_floor, drive=drive)
+        if self.inertial:
+            self.eps = dolfinx.fem.Constant(msh, sc(cfg.tau))
+            self.upwind = dolfinx.fem.Constant(msh, sc(cfg.upwind))
+            self.forms = InertialForms(self.crs, eps=self.eps, upwind=self.upwind, **common)
+        else:
+            self.forms = FrictionForms(self.crs, **common)
         fm = self.forms
-        tests = with_grad(ufl.TestFunctions(self.W))
-        phi, w, r = ufl.TestFunctions(self.W)
+        test_fns = ufl.TestFunctions(self.W)
+        tests = with_grad(test_fns)
+        phi, w, r = test_fns[:3]
         u1, u0 = with_grad(self.u), with_grad(self.u_n)
-        nt1, _, q1 = ufl.split(self.u)
+        nt1, _, q1 = ufl.split(self.u)[:3]
         E1 = self._fields(self.u)["E"]
+
+        def G(u):
+            g = fm.operators(u, tests, self.dx, self.dxL, self.ds)
+            if self.inertial:             # the momentum advection: interior facets of the 2D mesh
+                g = g + fm.advection(u, tests, ufl.FacetNormal(msh), ufl.Measure("dS", domain=msh, metadata=md))
+            return g
+
         # vertex rule: q_i = p_j(nt_i) at every node (an algebraic equation, no time derivative)
         R = (fm.storage(u1, tests) - fm.storage(u0, tests) + fm.algebraic(u1, tests)) * self.dxL \
-            + self.dt * (self.th * fm.operators(u1, tests, self.dx, self.dxL, self.ds)
-                         + (1.0 - self.th) * fm.operators(u0, tests, self.dx, self.dxL, self.ds))
+            + self.dt * (self.th * G(u1) + (1.0 - self.th) * G(u0))
         self.R_form = dolfinx.fem.form(R)
         # size of the lumped terms of R, for the round-off floor of the residual (step())
-        self._scale_form = dolfinx.fem.form((abs(nt1) * phi + abs(E1) * w + abs(q1) * r) * self.dxL)
+        scale = abs(nt1) * phi + abs(E1) * w + abs(q1) * r
+        if self.inertial:
+            j1, s1 = ufl.split(self.u)[3], test_fns[3]
+            scale = scale + self.eps * (abs(j1[0]) * s1[0] + abs(j1[1]) * s1[1])
+        self._scale_form = dolfinx.fem.form(scale * self.dxL)
         self.J_form = dolfinx.fem.form(ufl.derivative(R, self.u, ufl.TrialFunction(self.W)))
 
     def _build_solver(self):
@@ -396,6 +423,8 @@ class Evolution:
         share = p_th / (p_th + np.maximum(x[self.own_q], 0.0))
         loc_n = float(np.max(np.abs(y[self.own_n]) / x[self.own_n], initial=0.0))
         loc_p = float(np.max(share * np.abs(y[self.own_p]), initial=0.0))
+        if self.inertial:            # the mass flux relative to the friction model's scale D P_strip
+            loc_n = max(loc_n, float(np.max(np.abs(y[self.own_j]), initial=0.0)) / self.j_scale)
         step_n = self.comm.allreduce(loc_n, op=MPI.MAX)
         step_p = self.comm.allreduce(loc_p, op=MPI.MAX)
         if max(step_n, step_p) < self.cfg.newton_stol:
@@ -413,7 +442,7 @@ class Evolution:
     # -- diagnostics forms ---------------------------------------------------
     def _build_diagnostics(self):
         cfg = self.cfg
-        nt, _, _ = ufl.split(self.u)
+        nt = ufl.split(self.u)[0]
         X = ufl.SpatialCoordinate(self.msh)
         dx2 = ufl.Measure("dx", domain=self.msh, metadata={"quadrature_degree": 2})
         self._mass_form = dolfinx.fem.form(nt * dx2)                       # exact for P1
@@ -483,6 +512,16 @@ class Evolution:
         q = u.x.array[self.map_q[:n0]]
         return {"x": c[:, 0], "y": c[:, 1], "nt": nt, "z": z, "p": p, "T": p * self.crs.t(z), "q": q}
 
+    def mass_flux(self, u: Optional[dolfinx.fem.Function] = None) -> Optional[Dict[str, np.ndarray]]:
+        """Owned cell values ``x, y`` (cell midpoints), ``jx, jy`` of the inertial model's mass flux (None: friction)."""
+        if not self.inertial:
+            return None
+        u = self.u if u is None else u
+        n0 = self.Vj.dofmap.index_map.size_local
+        c = self.Vj.tabulate_dof_coordinates()[:n0]
+        jj = u.x.array[self.map_j[: 2 * n0]].reshape(-1, 2)
+        return {"x": c[:, 0], "y": c[:, 1], "jx": jj[:, 0], "jy": jj[:, 1]}
+
     # -- initial state -------------------------------------------------------
     def set_initial_state(self) -> None:
         """Density ``nt0 (1 + noise xi)`` scaled to the discrete mass ``f Delta``, uniform ``p``.
@@ -527,8 +566,9 @@ class Evolution:
 
         cfg = self.cfg
         k = cfg.init_mode * math.pi / cfg.delta
-        disp = Dispersion(cfg.L, cfg.f, cfg.crs, D=cfg.D, cells=cfg.nx, beta=cfg.beta, nt_jam=cfg.nt_jam,
-                          p_floor=cfg.p_floor, quad_degree=cfg.quad_degree)
+        extra = {"tau": cfg.tau} if self.inertial else {}
+        disp = Dispersion(cfg.L, cfg.f, cfg.crs, D=cfg.D, cells=cfg.nx, beta=cfg.beta, model=cfg.model,
+                          nt_jam=cfg.nt_jam, p_floor=cfg.p_floor, quad_degree=cfg.quad_degree, **extra)
         nd = disp.nodal(k)
         #: the dispersion relation's rate of the started mode, on this x-mesh
         self.mode_sigma = nd["sigma"]
@@ -539,6 +579,38 @@ class Evolution:
             cy = np.cos(k * c[:, 1])
             a[mp] = np.interp(c[:, 0], nd["x"], nd["base"][name]) \
                 + cfg.init_amplitude * np.interp(c[:, 0], nd["x"], nd["mode"][name]) * cy
+        if self.inertial:
+            # j = (jx(x) cos(k y), -jy(x) sin(k y)): the lateral-mode convention of the dispersion forms;
+            # each triangle lies in one x-interval of the 1D mesh (same nx, beta), so its DG0 value is that cell's
+            c = self.Vj.tabulate_dof_coordinates()
+            cell = np.clip(np.searchsorted(nd["x"], c[:, 0]) - 1, 0, len(nd["x"]) - 2)
+            jx, jy = nd["mode"]["jx"][cell], nd["mode"]["jy"][cell]
+            comp = np.arange(self.map_j.size) % 2            # blocked: (jx, jy) of node i at 2i, 2i + 1
+            node = np.arange(self.map_j.size) // 2
+            val = np.where(comp == 0, jx[node] * np.cos(k * c[node, 1]), -jy[node] * np.sin(k * c[node, 1]))
+            a[self.map_j] = cfg.init_amplitude * val
+        a[self.map_q] = self.jamming_pressure(a[self.map_n])
+        self.u.x.scatter_forward()
+        self.u_n.x.array[:] = self.u.x.array
+
+    def set_state(self, nt: Callable, T: Callable, j: Optional[Callable] = None) -> None:
+        """Start from given fields: ``nt(x)``, ``T(x)`` and (inertial model) the mass flux ``j(x)``
+        (shape (2, N)), each a function of the points ``x`` (shape (3, N)); ``q`` follows ``nt``.
+
+        The Python API for runs that start neither from the strip nor from noise (the sound-wave check).
+        """
+        a = self.u.x.array
+        g = dolfinx.fem.Function(self.V0)
+        g.interpolate(nt)
+        a[self.map_n] = g.x.array
+        gT = dolfinx.fem.Function(self.V0)
+        gT.interpolate(T)
+        a[self.map_p] = np.log(gT.x.array / self.crs.t(1.0 / g.x.array))      # p = T/t(z)
+        if self.inertial:
+            gj = dolfinx.fem.Function(self.Vj)
+            if j is not None:
+                gj.interpolate(j)
+            a[self.map_j] = gj.x.array
         a[self.map_q] = self.jamming_pressure(a[self.map_n])
         self.u.x.scatter_forward()
         self.u_n.x.array[:] = self.u.x.array
