@@ -7,21 +7,21 @@
 * :mod:`~fegran.evolve.checkpoint` -- checkpoints: write, ``validate_checkpoint``, restore
 * :mod:`~fegran.evolve.runner` -- ``Runner``: the loop; ``evolve``
 * :mod:`~fegran.evolve.selection` -- ``SelectionStudy``: runs over (Delta, seed), nucleated counts, final corners
-* :mod:`~fegran.evolve.forms` -- ``FrictionForms``: the model's weak form, written once for any gradient
+* :mod:`~fegran.evolve.forms` -- ``FrictionForms``, ``InertialForms``: the two models' weak forms, written once for any gradient
 * :mod:`~fegran.evolve.dispersion` -- ``Dispersion``: the model linearised about the strip, sigma(k)
 * :mod:`~fegran.evolve.growth` -- ``fit_growth_rate``, ``mode_growth``: rates measured in runs
 """
-from fegran.evolve.config import (EvolveConfig)
+from fegran.evolve.config import (EvolveConfig, MODELS)
 from fegran.evolve.model import (Evolution, StepResult, noise_field, snes_reason_name, SNES_RAISED)
 from fegran.evolve.output import (SERIES_KEYS, EvolveResult)
 from fegran.evolve.checkpoint import (SCHEMA, validate_checkpoint)
 from fegran.evolve.runner import (Runner, evolve)
-from fegran.evolve.forms import (FrictionForms, with_grad)
-from fegran.evolve.dispersion import (Dispersion, friction_model)
+from fegran.evolve.forms import (FrictionForms, InertialForms, with_grad)
+from fegran.evolve.dispersion import (Dispersion, friction_model, inertial_model)
 from fegran.evolve.growth import (fit_growth_rate, mode_growth)
 from fegran.evolve.selection import (SelectionStudy, clusters_of_mode, collect, predictions, run_statistics)
 
-__all__ = ["EvolveConfig", "Evolution", "StepResult", "noise_field", "snes_reason_name", "SNES_RAISED", "SERIES_KEYS",
+__all__ = ["EvolveConfig", "MODELS", "Evolution", "StepResult", "noise_field", "snes_reason_name", "SNES_RAISED", "SERIES_KEYS",
            "EvolveResult", "SCHEMA", "validate_checkpoint", "Runner", "evolve",
-           "FrictionForms", "with_grad", "Dispersion", "friction_model", "fit_growth_rate", "mode_growth",
+           "FrictionForms", "InertialForms", "with_grad", "Dispersion", "friction_model", "inertial_model", "fit_growth_rate", "mode_growth",
            "SelectionStudy", "clusters_of_mode", "collect", "predictions", "run_statistics"]
