@@ -353,12 +353,17 @@ class Dispersion:
                 s1 = -1.0
             k_ref = math.sqrt(-s1) if s1 < 0 else 1.0
             ks = k_ref * np.array([0.05, 0.2, 0.5, 0.8, 0.95, 1.05, 1.2, 1.6, 2.5, 4.0])
-            vals = [self._sr(kk) for kk in ks]
+            # upward, stopping at the first crossing: far above k_c the inertial model's leading
+            # rates are a cluster of weakly damped sound modes (Re ~ -1/(2 eps)) that shift-invert
+            # resolves poorly, and they carry no information on k_c
             self._brk = None
-            for i in range(len(ks) - 1, 0, -1):
-                if vals[i - 1] > 0 >= vals[i]:
+            prev = self._sr(ks[0])
+            for i in range(1, len(ks)):
+                cur = self._sr(ks[i])
+                if prev > 0 >= cur:
                     self._brk = (ks[i - 1], ks[i])
                     break
+                prev = cur
         return self._brk
 
     def k_c(self) -> Optional[float]:
@@ -436,4 +441,78 @@ class Dispersion:
         return x[o], dn[o]
 
 
-__all__ = ["Dispersion", "friction_model", "inertial_model", "MODELS"]
+def sigma_reduced_mobility(d: Dispersion, k: float, tau: float, xtol: float = 1e-16) -> float:
+    r"""The inertial model's real growth rate at ``k`` from the *friction* model ``d`` (an independent route).
+
+    The linearised momentum row of :class:`fegran.evolve.forms.InertialForms` about a state at rest,
+    ``eps sigma dj = -D grad dP - dj``, gives ``dj = -D/(1 + eps sigma) grad dP``: at a real rate the
+    inertial eigenproblem is the friction one with the mobility ``D/(1 + eps sigma)``, so
+
+    .. math::  \sigma = \sigma_{friction}(k;\ D/(1 + \epsilon\sigma)),
+
+    a fixed point, solved here by Brent's method on ``(0, sigma_friction(k; D))`` (an unstable ``k``: the
+    rate falls with the mobility, so inertia slows the growth).  ``d`` is a friction-model
+    :class:`Dispersion` (its mobility constant is changed during the solve and restored).  On a mesh
+    the two differ by the DG0 projection of ``k dP`` in the inertial model (O(h^2), tests/test_dispersion.py).
+    """
+    if not isinstance(d.model, FrictionForms) or isinstance(d.model, InertialForms):
+        raise ParameterError("d", type(d.model).__name__, "a friction-model Dispersion")
+    require_positive("tau", tau)
+    D0 = float(d.D)
+
+    def sigma_f(s: float) -> float:
+        d.model.D.value = D0 / (1.0 + tau * s)
+        return d.sigma(k).real
+
+    try:
+        s_f = sigma_f(0.0)
+        if not s_f > 0:
+            raise ParameterError("k", k, f"an unstable wavenumber (sigma_friction({k:g}) = {s_f:.3g} <= 0)")
+        return float(brentq(lambda s: s - sigma_f(s), 0.0, s_f, xtol=xtol, rtol=1e-13, maxiter=100))
+    finally:
+        d.model.D.value = D0
+
+
+def tau_scan(L: float, f: float, taus, delta: Optional[float] = None, crs: Optional[CRSet] = None, D: float = 1.0,
+             cells: int = 200, beta: float = 3.0, **model_options) -> dict:
+    """``k_c, k_max, sigma_max`` (and with ``delta`` the admissible modes ``m pi/Delta``) of the inertial
+    model at each friction time ``tau``, beside the friction model (the ``tau -> 0`` limit at fixed ``D``).
+
+    Returns ``{"friction": row, "rows": [row per tau], "delta", "cells", ...}``, a row being
+    ``{"tau", "k_c", "k_max", "sigma_max", "modes", "fastest_mode", "ranking", "seconds"}``
+    (``tau`` None for the friction model); ``ranking`` lists the unstable modes' ``m``, fastest first
+    (the stable ones' leading rates are, at large ``tau``, the weakly damped sound modes, ``sigma`` complex).
+    """
+    import time
+
+    taus = [float(t) for t in taus]
+    if not taus:
+        raise ParameterError("taus", taus, "a non-empty list of friction times > 0")
+    for t in taus:
+        require_positive("tau", t)
+
+    def row(model: str, tau: Optional[float], m_max: Optional[int] = None) -> dict:
+        t0 = time.perf_counter()
+        extra = {} if tau is None else {"tau": tau}
+        d = Dispersion(L, f, crs, D=D, cells=cells, beta=beta, model=model, **model_options, **extra)
+        k_c = d.k_c()
+        k_m, s_m = d.k_max() if k_c else (None, None)
+        r = {"model": model, "tau": tau, "k_c": k_c, "k_max": k_m, "sigma_max": s_m}
+        if delta is not None:
+            md = d.modes(delta, m_max)
+            r.update(md)
+            unst = sorted((x for x in md["modes"] if x["sigma"] > 0 and x["sigma_imag"] == 0.0),
+                          key=lambda x: -x["sigma"])
+            r["ranking"] = [x["m"] for x in unst]
+        r["seconds"] = time.perf_counter() - t0
+        log.info("dispersion %s tau = %s: k_c = %s, k_max = %s, sigma_max = %s (%.1f s)", model, tau, k_c, k_m,
+                 s_m, r["seconds"])
+        return r
+
+    fr = row("friction", None)
+    m_max = len(fr["modes"]) if delta is not None else None        # the same modes for every tau
+    return {"L": L, "f": f, "D": D, "cells": int(cells), "beta": beta, "delta": delta,
+            "crs": (crs or get_crs()).name, "friction": fr, "rows": [row("inertial", t, m_max) for t in taus]}
+
+
+__all__ = ["Dispersion", "friction_model", "inertial_model", "MODELS", "sigma_reduced_mobility", "tau_scan"]

@@ -12,11 +12,11 @@ from fegran.figures.base import (crs_label, new_figure, marginal_curve_png, plot
 from fegran.figures.branch import (branch_png)
 from fegran.figures.states import (diagram_png)
 from fegran.figures.evolution import (snapshot_title, snapshot_panel, series_png)
-from fegran.figures.dispersion import (dispersion_png, sigma_D_png, slowing_down_png)
+from fegran.figures.dispersion import (dispersion_png, sigma_D_png, slowing_down_png, tau_scan_png)
 from fegran.figures.selection import (selection_png)
 from fegran.figures.fields import (density_grid, render_field, density_figure, density_png, density_animation, movie_formats)
 
 __all__ = ["crs_label", "new_figure", "marginal_curve_png", "plot_wnl_curve",
            "plot_bifurcation_curve", "branch_png", "diagram_png", "snapshot_title", "snapshot_panel", "series_png",
            "density_grid", "render_field", "density_figure", "density_png", "density_animation",
-           "movie_formats", "dispersion_png", "sigma_D_png", "slowing_down_png", "selection_png"]
+           "movie_formats", "dispersion_png", "sigma_D_png", "slowing_down_png", "selection_png", "tau_scan_png"]

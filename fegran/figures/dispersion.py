@@ -109,4 +109,51 @@ def slowing_down_png(eps_curve: Sequence[float], sigma_curve: Sequence[float], r
     return Path(_savefig_atomic(fig, path, dpi))
 
 
-__all__ = ["dispersion_png", "sigma_D_png", "slowing_down_png"]
+def tau_scan_png(scan: dict, path: PathLike, dpi: int = 150) -> Path:
+    """``sigma_max`` and ``k_max`` of the inertial model against the friction time ``tau`` (log axis), the
+    friction model's values as the ``tau -> 0`` reference lines; with modes (``scan["delta"]``) a third
+    panel: the rate of each admissible mode ``m pi/Delta`` against ``tau`` (``scan``: :func:`fegran.evolve.dispersion.tau_scan`)."""
+    path = Path(path)
+    rows, fr = scan["rows"], scan["friction"]
+    has_modes = bool(scan.get("delta")) and "modes" in fr
+    fig, axes = new_figure(1, 3 if has_modes else 2, figsize=(13.5 if has_modes else 9.5, 4.2))
+    fig.subplots_adjust(wspace=0.38, left=0.07, right=0.98)
+    tau = np.array([r["tau"] for r in rows], dtype=float)
+    o = np.argsort(tau)
+    for ax, key, lab in ((axes[0], "sigma_max", r"$\sigma_{max}$ (units $1/t_0$)"), (axes[1], "k_max", r"$k_{max}$")):
+        v = np.array([np.nan if r[key] is None else r[key] for r in rows], dtype=float)
+        ax.semilogx(tau[o], v[o], "o-", color="C0", ms=5, lw=1.3, label=f"inertial model ({scan['cells']} P1 cells)")
+        if fr[key] is not None:
+            ax.axhline(fr[key], color="C3", ls="--", lw=1.0, label=rf"friction model ($\tau \to 0$): {fr[key]:.5g}")
+        if key == "k_max" and fr[key]:
+            # k_max barely moves: a +-2 % window around the friction value shows it as it is
+            ax.set_ylim(0.98 * fr[key], 1.02 * fr[key])
+            ax.ticklabel_format(axis="y", useOffset=False)
+            dev = np.nanmax(np.abs(v / fr[key] - 1.0))
+            ax.annotate(rf"max $|k_{{max}}/k_{{max}}^{{friction}} - 1|$ = {dev:.1e}", (0.04, 0.08),
+                        xycoords="axes fraction", fontsize=7)
+        ax.set_xlabel(r"friction time $\tau$ (units $t_0$)")
+        ax.set_ylabel(lab)
+        ax.legend(fontsize=7, loc="best")
+    if has_modes:
+        ax = axes[2]
+        ms = [x["m"] for x in fr["modes"]]
+        for i, m in enumerate(ms):
+            sv = np.array([r["modes"][i]["sigma"] for r in rows], dtype=float)[o]
+            cplx = np.array([r["modes"][i]["sigma_imag"] != 0.0 for r in rows])[o]
+            ax.semilogx(tau[o], sv, "-", color=f"C{i % 10}", lw=1.0, label=f"m = {m}")
+            ax.semilogx(tau[o][~cplx], sv[~cplx], "o", color=f"C{i % 10}", ms=4)
+            # a complex leading pair (a weakly damped sound mode above the lateral branch): open marker
+            ax.semilogx(tau[o][cplx], sv[cplx], "o", mfc="none", color=f"C{i % 10}", ms=6)
+            ax.axhline(fr["modes"][i]["sigma"], color=f"C{i % 10}", ls=":", lw=0.7)
+        ax.axhline(0.0, color="0.5", lw=0.6)
+        ax.set_xlabel(r"friction time $\tau$ (units $t_0$)")
+        ax.set_ylabel(rf"Re $\sigma(m\pi/\Delta)$, $\Delta$ = {scan['delta']:g}")
+        ax.set_title("dotted: friction model; open: complex leading pair", fontsize=7)
+        ax.legend(fontsize=6, loc="lower left", ncol=2)
+    _title(fig, f"inertia and the lateral instability: {crs_label(scan['crs'])}, L = {scan['L']:g}, f = {scan['f']:g}, "
+                f"D = {scan['D']:g}; friction model dashed")
+    return Path(_savefig_atomic(fig, path, dpi))
+
+
+__all__ = ["dispersion_png", "sigma_D_png", "slowing_down_png", "tau_scan_png"]
