@@ -290,6 +290,10 @@ class Dispersion:
         want = nev + 2
         # density rates scale with D while D is small and saturate (quasi-static limit) when it is large
         tau = 1e-3 * min(self.D, 1.0) + 1e-9
+        # round-off floor of a rate near sigma = 0, relative to the rate scale: the inertial pencil's
+        # leading rate near k_c wanders by ~1e-13 between targets (its sound modes make A - tau B
+        # less well conditioned), which the relative tests below cannot settle
+        floor = 1e-9 * tau
         lead_prev, below_prev = None, False
         leads: List[float] = []
         for sweep in range(12):
@@ -312,7 +316,8 @@ class Dispersion:
                 change = abs(lead - lead_prev)
                 # (a complex leading pair -- sound, in the inertial model -- has its real part only to
                 # ~tol |sigma - tau|, i.e. relative to |sigma|, not to its real part)
-                if change <= 1e-9 * abs(lead) + 1e-11 * scale or (below_prev and change <= 1e-6 * abs(pairs[0][0])):
+                if change <= 1e-9 * abs(lead) + 1e-11 * scale + floor or \
+                        (below_prev and change <= 1e-6 * abs(pairs[0][0])):
                     break
             lead_prev, below_prev = lead, below
             # next target just above the leading rate: shift-invert is accurate to ~tol |sigma - tau|

@@ -4,7 +4,9 @@ r"""Growth (or decay) rates of one lateral mode measured in time-dependent runs.
 linear stage (least squares on ``log|A|``); :func:`mode_growth` runs
 :class:`fegran.evolve.model.Evolution` from the strip plus one eigenmode
 (``EvolveConfig.init_mode``) with a constant step and returns the fitted rate
-beside the dispersion relation's ``sigma(m pi/Delta)`` on the run's own x-mesh.
+beside the dispersion relation's ``sigma(m pi/Delta)`` on the run's own x-mesh, for
+either model (``EvolveConfig.model``; the inertial start sets the mass flux ``j`` of
+the eigenmode too, so the weakly damped sound modes, rate ~ ``-1/(2 eps)``, are not excited).
 
 Time discretisation.  Backward Euler multiplies a mode by ``1/(1 - sigma dt)``
 per step, i.e. a measured rate ``-log(1 - sigma dt)/dt = sigma (1 + sigma dt/2 + ...)``;
@@ -101,7 +103,7 @@ def mode_growth(cfg: EvolveConfig, growth: float = 2.0, dt_factor: float = 0.002
         As.append(evo.mode_amplitude(m))
     out = {"m": m, "k": m * math.pi / cfg.delta, "sigma": sigma, "sigma_imag": evo.mode_sigma.imag,
            "dt": dt, "steps": n_steps, "nx": cfg.nx, "ny": cfg.ny, "delta": cfg.delta, "L": cfg.L, "f": cfg.f,
-           "D": cfg.D}
+           "D": cfg.D, "model": cfg.model, "tau": cfg.tau if cfg.model == "inertial" else None}
     if comm.rank == 0:
         # the first tenth is left out: the start is the 1D discrete strip interpolated onto the
         # 2D mesh (whose crossed cells have extra mid-cell nodes), and its own strip differs

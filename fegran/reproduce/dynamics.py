@@ -25,6 +25,10 @@ from typing import Dict, List
 
 import numpy as np
 
+from fegran.reproduce.inertial_dispersion import INERTIAL_KEYS, INERTIAL_SETTINGS
+from fegran.reproduce.inertial_dispersion import report_lines as inertial_report_lines
+from fegran.reproduce.inertial_dispersion import stage_part as inertial_stage_part
+
 L_DYN = 12500.0
 F_DYN = 0.030
 
@@ -36,6 +40,10 @@ DYNAMICS_SETTINGS: Dict[str, Dict[str, object]] = {
              "dyn_qs_n": (24, 48)},
 }
 DYNAMICS_KEYS = ["dyn_cells", "dyn_nx", "dyn_eps", "dyn_sd_ny", "dyn_qs_n"]
+# the inertial model's dispersion relation (issue 12), fegran.reproduce.inertial_dispersion
+for _mode, _s in INERTIAL_SETTINGS.items():
+    DYNAMICS_SETTINGS[_mode].update(_s)
+DYNAMICS_KEYS += INERTIAL_KEYS
 
 #: the mode runs of section 1: (f, Delta, m, ny); y-cells chosen so that the 2D run's y-error
 #: stays below 1 % (it is measured in docs/dispersion.md)
@@ -154,6 +162,7 @@ def stage_dynamics(ctx) -> dict:
                            "png": str(slowing_down_png(eps, sig, sd_runs, c_lin, ctx.fig("slowing_down_grossman_f0.030.png"),
                                                        f"critical slowing down of the mode m = 1, Grossman, L = {L_DYN:g}, "
                                                        f"f = {F_DYN}: Delta_c = {delta_c:.5g}, c = {c_lin:.4g}"))}
+    out["inertial"] = inertial_stage_part(ctx, L_DYN, F_DYN)
     return out
 
 
@@ -214,6 +223,7 @@ def report_lines(r: dict) -> List[str]:
           "crossed cells), and it grows as sigma -> 0 near the threshold (docs/dispersion.md). The paper's cluster count Delta/Delta_c and the count of "
           "the fastest mode (m/2 wavelengths) are compared in the rows above; the measured counts are in the "
           "section on cluster selection.", ""]
+    L += inertial_report_lines(dy.get("inertial"))
     return L
 
 
