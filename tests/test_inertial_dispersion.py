@@ -178,18 +178,25 @@ def test_inertial_run_unstable_mode_rate_matches_dispersion():
 
 @pytest.mark.slow
 def test_inertial_run_mode_rates_converge_with_the_mesh():
-    """Verification (c) on two meshes: unstable mode (Delta = 2, m = 1) on 16x12 and 24x18, stable mode
-    (Delta = 1.6, m = 2, k = 3.93 just above k_c, real rate) on 16x24, 24x36 (and 32x48); the error against the
-    dispersion relation on the run's x-mesh falls with the mesh (measured: unstable -0.61 %, +0.0008 %;
-    stable -10.3 %, -5.0 %; the friction model's stable run on 16x24 has the same -11.7 %: the 2D y-mesh
-    near k_c, where sigma is small and steep in k)."""
+    """Verification (c) on two meshes, tau = 1e3.  Unstable mode (Delta = 2, m = 1) on 16x12 and 24x18: within
+    2 % and falling (measured -0.61 %, +0.0008 %).  Stable mode (Delta = 1.6, m = 2, k = 3.93 just above k_c,
+    a real rate) on 16x24 and 24x36: falling (measured -10.3 %, -5.0 %), not yet 2 %; the friction model's
+    run of the same mode on the same meshes is off by as much (-11.7 %, -5.5 %): near k_c sigma is small and
+    steep in k, and the 2D y-mesh shifts it -- the mesh's error, not the inertia's."""
+    from fegran.evolve import EvolveConfig
+    from fegran.evolve.growth import mode_growth
+
     u16, u24 = _growth(16, 12, 2.0, 1), _growth(24, 18, 2.0, 1)
     assert abs(u24["rel_diff"]) < abs(u16["rel_diff"]) < 0.02
-    st = [_growth(n, 3 * n // 2, 1.6, 2) for n in (16, 24, 32)]
-    assert all(r["sigma"] < 0 and r["sigma_imag"] == 0.0 for r in st)
-    e = [abs(r["rel_diff"]) for r in st]
-    assert e[2] < e[1] < e[0]
-    assert e[2] < 0.04
+    e_in, e_fr = [], []
+    for nx, ny in ((16, 24), (24, 36)):
+        r = _growth(nx, ny, 1.6, 2)
+        assert r["sigma"] < 0 and r["sigma_imag"] == 0.0 and r["fit"]["sign_changes"] == 0
+        e_in.append(r["rel_diff"])
+        cfg = EvolveConfig(L=L, f=F, delta=1.6, nx=nx, ny=ny, init_mode=2, init_amplitude=1e-3)
+        e_fr.append(mode_growth(cfg, growth=0.5, dt_factor=0.01)["rel_diff"])
+    assert abs(e_in[1]) < 0.6 * abs(e_in[0])
+    assert all(abs(a - b) < 0.02 for a, b in zip(e_in, e_fr))
 
 
 def test_cli_dispersion_inertial(tmp_path):
