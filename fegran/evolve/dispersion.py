@@ -45,6 +45,11 @@ Another time-dependent model (e.g. an inertial one) plugs in through
 ``model=``: a factory ``model(mesh, crs, L, D, strip, **options)`` returning
 an object with ``n_fields``, ``storage``, ``operators``, ``algebraic`` and
 ``strip_guess`` (see :func:`friction_model`); field 0 must be the density.
+The inertial model (``model="inertial", tau=eps``, :func:`inertial_model`) is one:
+:func:`tau_scan` tabulates its ``k_c, k_max, sigma_max`` and admissible modes against
+``tau`` beside the friction model, and :func:`sigma_reduced_mobility` computes its real
+rates independently, as the fixed point ``sigma = sigma_friction(k; D/(1 + eps sigma))``
+of the friction pencil (docs/dispersion.md §8).
 """
 from __future__ import annotations
 
@@ -106,7 +111,7 @@ def _pairs(comps, grad) -> list:
 
 
 class Dispersion:
-    """The friction model linearised about the strip state, lateral modes ``cos(k y)``.
+    """The time-dependent model (friction by default) linearised about the strip state, lateral modes ``cos(k y)``.
 
     ``L`` is the CR set's own coefficient (as in :class:`fegran.evolve.config.EvolveConfig`);
     ``cells, beta`` the graded 1D mesh (use the evolve run's ``nx, beta`` to compare with it);
