@@ -71,8 +71,14 @@ class StepControl:
         p_th = np.exp(u[e.own_p])
         q = u[e.own_q]
         w_p = (p_th * lte[e.own_p] + lte[e.own_q]) / (self.cfg.rtol * (p_th + np.maximum(q, 0.0)))
-        ss = self.comm.allreduce(float(np.sum(w_n**2) + np.sum(w_p**2)), op=MPI.SUM)
-        nn = self.comm.allreduce(int(w_n.size + w_p.size), op=MPI.SUM)
+        w = [w_n, w_p]
+        if e.inertial:
+            # the mass flux too, relative to |j| + D P_strip (j vanishes at rest): with theta = 1/2 the
+            # friction mode of j (rate -1/eps) is not damped at dt >> eps (Crank-Nicolson's factor -> -1)
+            # and flips sign every step unless the step control sees it
+            w.append(lte[e.own_j] / (self.cfg.rtol * (np.abs(u[e.own_j]) + e.j_scale)))
+        ss = self.comm.allreduce(float(sum(np.sum(x**2) for x in w)), op=MPI.SUM)
+        nn = self.comm.allreduce(int(sum(x.size for x in w)), op=MPI.SUM)
         return math.sqrt(ss / max(nn, 1))
 
     def _push_history(self):
@@ -120,16 +126,27 @@ class StepControl:
 
 class SteadyTest:
     """``--until-steady``: the density's relative rate of change below ``steady_tol`` for ``steady_steps``
-    consecutive accepted steps (the count ``steady_count`` survives a resume)."""
+    consecutive accepted steps (the count ``steady_count`` survives a resume); the inertial model also
+    needs mechanical equilibrium (:meth:`fegran.evolve.model.Evolution.mechanical_rate`)."""
 
     def _density_rate(self, dt: float) -> float:
-        """``||nt^{k+1} - nt^k||_2 / (dt ||nt^{k+1}||_2)`` of the step just solved (before it is accepted)."""
+        """``||nt^{k+1} - nt^k||_2 / (dt ||nt^{k+1}||_2)`` of the step just solved (before it is accepted);
+        inertial model: the largest of that, the same rate of the driving pressure ``p + q`` and the new
+        level's mechanical rate."""
         evo = self.evo
         nt_new = evo.nt_owned(evo.u)
         nt_old = evo.nt_owned(evo.u_n)
         num = self.comm.allreduce(float(np.sum((nt_new - nt_old) ** 2)), op=MPI.SUM)
         den = self.comm.allreduce(float(np.sum(nt_new**2)), op=MPI.SUM)
-        return math.sqrt(num / den) / dt
+        rate = math.sqrt(num / den) / dt
+        if not evo.inertial:
+            return rate
+        # a start at rest has d nt/dt = 0 (j = 0) and may have grad p = 0 (uniform p): its first motion is
+        # in the pressure (the energy balance), then in j; the driving pressure p + q as in the error norm
+        P_new, P_old = (np.exp(u.x.array[evo.own_p]) + u.x.array[evo.own_q] for u in (evo.u, evo.u_n))
+        num = self.comm.allreduce(float(np.sum((P_new - P_old) ** 2)), op=MPI.SUM)
+        den = self.comm.allreduce(float(np.sum(P_new**2)), op=MPI.SUM)
+        return max(rate, math.sqrt(num / den) / dt, evo.mechanical_rate())
 
     def _steady_reached(self, rate: float, steady_tol: float, steady_steps: int) -> bool:
         self.steady_count = self.steady_count + 1 if rate < steady_tol else 0

@@ -447,6 +447,14 @@ class Evolution:
         dx2 = ufl.Measure("dx", domain=self.msh, metadata={"quadrature_degree": 2})
         self._mass_form = dolfinx.fem.form(nt * dx2)                       # exact for P1
         self._ymom_form = dolfinx.fem.form((X[1] - 0.5 * cfg.delta) * nt * dx2)
+        if self.inertial:
+            # mechanical equilibrium (the steady test): ||j|| and the friction model's flux ||D grad(p + q)||,
+            # over ||nt||; both vanish at a state at rest, and the force is nonzero on a start at rest (j = 0)
+            c = self._fields(self.u)
+            j = ufl.split(self.u)[3]
+            self._force_form = dolfinx.fem.form((ufl.inner(j, j) + self.D**2 * ufl.inner(c["grad_ptot"], c["grad_ptot"]))
+                                                * self.dx)
+            self._nt2_form = dolfinx.fem.form(nt * nt * dx2)
         # lateral profile rho(y_j) = int_0^1 nt(x, y_j) dx on the horizontal grid lines:
         # those lines are unions of mesh edges, so the trapezoid rule on vertex values is exact
         coords = self.V0.tabulate_dof_coordinates()[: self.V0.dofmap.index_map.size_local, :2]
@@ -477,6 +485,16 @@ class Evolution:
     def mass(self) -> float:
         """Discrete mass ``∫ nt dx`` (= f Delta initially)."""
         return self.comm.allreduce(dolfinx.fem.assemble_scalar(self._mass_form), op=MPI.SUM)
+
+    def mechanical_rate(self) -> float:
+        """Inertial model: ``(||j||^2 + ||D grad(p + q)||^2)^{1/2} / ||nt||`` (L2 norms; a rate, lengths in
+        units of L_x): the density's rate of change were the mass flux or the friction model's flux to act.
+
+        A start at rest has ``j = 0`` and ``d nt/dt = 0``, so the density's rate alone would call it steady;
+        at a state at rest both terms vanish (``j = 0``, ``grad(p + q) = 0``)."""
+        f2 = self.comm.allreduce(dolfinx.fem.assemble_scalar(self._force_form), op=MPI.SUM)
+        n2 = self.comm.allreduce(dolfinx.fem.assemble_scalar(self._nt2_form), op=MPI.SUM)
+        return math.sqrt(max(f2, 0.0) / n2)
 
     def diagnostics(self, prominence: float = PROMINENCE) -> dict:
         """``mass, Yc, z_min, n_clusters`` (and the peak positions) of the current state."""
