@@ -202,3 +202,115 @@ def test_friction_limit_floor_falls_with_the_mesh():
     f8 = friction_distance((1e-6,), nx=8, **tight)[0]
     f16 = friction_distance((1e-6,), nx=16, **tight)[0]
     assert f8 < 1e-6 and f8 / f16 > 2.5, (f8, f16)
+
+
+# --------------------------------------------------------------------------- (e) runs: theta, mass, rest, resume, MPI
+@pytest.mark.parametrize("theta", [0.5, 1.0])
+def test_theta_runs_conserve_mass_and_relax_to_rest(theta):
+    """Below threshold (Delta = 0.7) an adaptive inertial run (tau = 10, 10 % noise) with theta = 1/2 and 1 keeps
+    the mass to round-off and ends at rest, the friction model's steady state (the shooting strip, test_evolve):
+    the mass flux vanishes against its size in the transient and the pressure is uniform.
+
+    theta = 1 (L-stable) reaches ``--until-steady`` at 1e-8.  Crank-Nicolson keeps an undamped oscillation of
+    period 2 dt (its factor -> -1 for the stiff modes, e.g. the friction mode of j at dt >> eps) at the level
+    the step control tolerates (measured at rtol = 1e-3: |j| = 6.4e-3 D P_strip, relative p 6.5e-4; it falls
+    with rtol: test_crank_nicolson_rest_follows_the_tolerance), so there the test is a long run and looser bounds.
+    """
+    cfg = EvolveConfig(L=L_PAPER, f=0.03, delta=0.7, nx=8, ny=4, model="inertial", tau=10.0, theta=theta,
+                       noise=0.1, seed=3)
+    evo = Evolution(cfg, MPI.COMM_SELF)
+    run = Runner(evo, progress=False)
+    run.run(t_end=200.0)
+    j_max = np.max(np.hypot(*[evo.mass_flux()[c] for c in ("jx", "jy")]))     # the transient's flux
+    if theta == 1.0:
+        res = run.run(t_end=1e5, until_steady=True, steady_tol=1e-8)
+        assert res.steady and res.t_end > 1e3            # not the start at rest (j = 0) mistaken for steady
+    else:
+        res = run.run(t_end=2e4)
+    assert res.mass_drift < 50 * np.finfo(float).eps * res.steps ** 0.5
+    j = np.max(np.hypot(*[evo.mass_flux()[c] for c in ("jx", "jy")]))
+    p = evo.nodal_fields()["p"]
+    if theta == 1.0:
+        assert j < 1e-4 * j_max and np.ptp(p) / np.mean(p) < 1e-5
+    else:
+        assert j < 2e-2 * evo.j_scale and np.ptp(p) / np.mean(p) < 2e-3
+    assert res.n_clusters_final == 1 and abs(res.Yc_final) < 1e-4
+
+
+@pytest.mark.slow
+def test_crank_nicolson_rest_follows_the_tolerance():
+    """The residual motion of a Crank-Nicolson run at rest is the step control's tolerance: 10x smaller rtol,
+    > 5x smaller |j| and p variation (measured 6.4e-3 -> 7.5e-4 of D P_strip, 6.5e-4 -> 4.8e-5)."""
+    out = []
+    for rtol in (1e-3, 1e-4):
+        cfg = EvolveConfig(L=L_PAPER, f=0.03, delta=0.7, nx=8, ny=4, model="inertial", tau=10.0, theta=0.5,
+                           noise=0.1, seed=3, rtol=rtol)
+        evo = Evolution(cfg, MPI.COMM_SELF)
+        Runner(evo, progress=False).run(t_end=2e4)
+        p = evo.nodal_fields()["p"]
+        out.append((np.max(np.hypot(*[evo.mass_flux()[c] for c in ("jx", "jy")])), np.ptp(p) / np.mean(p)))
+    assert out[0][0] / out[1][0] > 5 and out[0][1] / out[1][1] > 5, out
+
+
+def test_start_at_rest_is_not_steady():
+    """A start at rest (j = 0, so d nt/dt = 0 at first; uniform p, so no force either) is not a steady state:
+    its energy balance is off, so p moves first, then j; the steady test sees p + q and the force
+    (Evolution.mechanical_rate).  At the relaxed state the mechanical rate is small too."""
+    cfg = EvolveConfig(L=L_PAPER, f=0.03, delta=0.7, nx=6, ny=2, model="inertial", tau=1000.0, noise=0.01)
+    evo = Evolution(cfg, MPI.COMM_SELF)
+    evo.set_initial_state()
+    assert evo.mechanical_rate() == 0.0           # j = 0 and p uniform
+    run = Runner(evo, progress=False)
+    res = run.run(t_end=1e6, until_steady=True)
+    assert res.steady and res.t_end > 1e3 and evo.mechanical_rate() < 1e-7
+    assert run.series[1]["rate"] > 1e-3          # the first step: the pressure's rate
+
+
+def test_inertial_resume_equals_unbroken_run(tmp_path):
+    """Checkpoint/--resume of an inertial run: the continuation is bit-identical (fields, times, Yc)."""
+    cfg = EvolveConfig(L=L_PAPER, f=0.03, delta=1.2, nx=6, ny=6, seed=2, noise=0.05, model="inertial", tau=100.0)
+    kw = dict(checkpoint_every=5, snapshot_every=5, progress=False)
+    full = Runner(Evolution(cfg), out=tmp_path / "a", **kw)
+    ra = full.run(t_end=2000.0)
+    Runner(Evolution(cfg), out=tmp_path / "b", **kw).run(t_end=2000.0, max_steps=12)
+    resumed = Runner(Evolution(cfg), out=tmp_path / "b", **kw)
+    rb = resumed.run(t_end=2000.0, resume=True)
+    assert rb.steps == ra.steps > 12
+    assert np.array_equal(resumed.evo.u_n.x.array, full.evo.u_n.x.array)        # j included
+    assert [r["t"] for r in resumed.series] == [r["t"] for r in full.series]
+    assert [r["Yc"] for r in resumed.series] == [r["Yc"] for r in full.series]
+    # the checkpoint of the friction model (or of another tau) is refused
+    from fegran.base.errors import ParameterError
+
+    for other in (dict(model="friction"), dict(tau=10.0)):
+        c2 = EvolveConfig(L=L_PAPER, f=0.03, delta=1.2, nx=6, ny=6, seed=2, noise=0.05,
+                          **{**dict(model="inertial", tau=100.0), **other})
+        with pytest.raises(ParameterError):
+            Runner(Evolution(c2), out=tmp_path / "b", progress=False).run(t_end=3000.0, resume=True)
+
+
+@pytest.mark.mpi
+def test_inertial_mpi_two_ranks_match_serial(tmp_path, fegran_cmd):
+    """The same inertial run on 2 ranks gives the serial numbers: the advection's interior-facet term
+    needs the facets on the partition boundary, which dolfinx's default ghost mode (shared_facet) provides."""
+    if shutil.which("mpirun") is None:
+        pytest.skip("no mpirun")
+    argv = ["evolve", "--f", "0.03", "--delta", "1.2", "--nx", "8", "--t-end", "2000", "--json", "--no-progress",
+            "--snapshot-every", "20", "--model", "inertial", "--tau", "100", "--noise", "0.05", "--no-vtk"]
+    keep = ("OMPI_ALLOW_RUN_AS_ROOT", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "OMPI_MCA_rmaps_base_oversubscribe",
+            "OMPI_MCA_btl_tcp_if_include")
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMIX_")) or k in keep}
+    env["OMP_NUM_THREADS"] = "1"
+    out = {}
+    for n in (1, 2):
+        pre = ["mpirun", "-n", "2"] if n == 2 else []
+        p = subprocess.run(pre + fegran_cmd + argv + ["--out", str(tmp_path / f"r{n}")], capture_output=True,
+                           text=True, timeout=600, env=env)
+        assert p.returncode == 0, p.stderr[-2000:]
+        out[n] = json.loads(p.stdout)
+    assert out[1]["model"] == out[2]["model"] == "inertial"
+    assert out[2]["steps"] == out[1]["steps"] > 10
+    assert abs(out[1]["Yc_final"]) > 1e-4                      # the noise moved the cluster: Yc is not round-off
+    assert out[2]["Yc_final"] == pytest.approx(out[1]["Yc_final"], rel=1e-8, abs=1e-12)
+    assert out[2]["z_min_final"] == pytest.approx(out[1]["z_min_final"], rel=1e-10)
+    assert out[2]["mass_drift"] < 1e-13
