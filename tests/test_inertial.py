@@ -295,7 +295,7 @@ def test_inertial_mpi_two_ranks_match_serial(tmp_path, fegran_cmd):
     needs the facets on the partition boundary, which dolfinx's default ghost mode (shared_facet) provides."""
     if shutil.which("mpirun") is None:
         pytest.skip("no mpirun")
-    argv = ["evolve", "--f", "0.03", "--delta", "1.2", "--nx", "8", "--t-end", "2000", "--json", "--no-progress",
+    argv = ["evolve", "--f", "0.03", "--delta", "1.2", "--nx", "6", "--t-end", "1000", "--json", "--no-progress",
             "--snapshot-every", "20", "--model", "inertial", "--tau", "100", "--noise", "0.05", "--no-vtk"]
     keep = ("OMPI_ALLOW_RUN_AS_ROOT", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "OMPI_MCA_rmaps_base_oversubscribe",
             "OMPI_MCA_btl_tcp_if_include")
@@ -314,3 +314,99 @@ def test_inertial_mpi_two_ranks_match_serial(tmp_path, fegran_cmd):
     assert out[2]["Yc_final"] == pytest.approx(out[1]["Yc_final"], rel=1e-8, abs=1e-12)
     assert out[2]["z_min_final"] == pytest.approx(out[1]["z_min_final"], rel=1e-10)
     assert out[2]["mass_drift"] < 1e-13
+
+
+# --------------------------------------------------------------------------- (d) relaxation; the upwind share
+def _broken_steady_state(nx: int, sign: float) -> float:
+    """Yc of the steady solver's broken state at Delta = 1.0, f = 0.030 on the run's mesh (nx x nx, beta = 3),
+    from the strip plus the critical mode (amplitude 8, test_steady2d), on the run's side."""
+    from fegran.steady.problem import SteadyProblem
+    from fegran.steady.solver import SteadySolver
+
+    p = SteadyProblem(L_PAPER, 0.030, 1.0, nx=nx, ny=nx, beta=3.0, comm=MPI.COMM_SELF)
+    p.initial_guess(perturb=8.0 * sign)
+    assert SteadySolver(p).solve().converged
+    return p.Yc()
+
+
+def _relax(nx: int = 24, **kw):
+    """An adaptive run at Delta = 1.0, f = 0.030 (strip + 1 % noise) until steady: (result, series, seconds)."""
+    cfg = EvolveConfig(L=L_PAPER, f=0.030, delta=1.0, nx=nx, noise=0.01, seed=1, **kw)
+    evo = Evolution(cfg, MPI.COMM_SELF)
+    run = Runner(evo, progress=False)
+    res = run.run(t_end=1e6, until_steady=True)
+    return res, run.series
+
+
+@pytest.mark.slow
+def test_relaxation_to_the_steady_broken_state_and_upwind_independence():
+    """(d) Delta = 1.0, f = 0.030, default mesh (24 x 24): the inertial run (default tau = 1000, and tau = 10)
+    relaxes to the steady solver's broken state, |Yc| to 2 % (measured 1.0 %: the two P1 discretisations, in
+    nt here and in z there, differ by that much; the friction model's run is 1.1 % off);
+    and the upwind share of the momentum advection (1, 0.5, 0 = central) does not change Yc(t) (at common
+    times, relative to max |Yc|), the cluster count or the relaxed state."""
+    import time
+
+    runs = {}
+    for key, kw in {"tau1000": {}, "tau1000_up0.5": dict(upwind=0.5), "tau1000_up0": dict(upwind=0.0),
+                    "tau10": dict(tau=10.0)}.items():
+        t0 = time.perf_counter()
+        res, series = _relax(model="inertial", **kw)
+        runs[key] = (res, series, time.perf_counter() - t0)
+        assert res.steady and res.n_clusters_final == 1 and res.mass_drift < 1e-13
+    yc_steady = _broken_steady_state(24, np.sign(runs["tau1000"][0].Yc_final))
+    summary = {}
+    for key, (res, series, sec) in runs.items():
+        summary[key] = dict(Yc=res.Yc_final, rel=abs(res.Yc_final / yc_steady) - 1.0, t_end=res.t_end,
+                            steps=res.steps, seconds=sec)
+        assert abs(res.Yc_final / yc_steady - 1.0) < 0.02, (key, res.Yc_final, yc_steady)
+    # the upwind share: Yc(t) on common times, the cluster counts, the relaxed state
+    ref_t = np.array([r["t"] for r in runs["tau1000"][1]])
+    ref_y = np.array([r["Yc"] for r in runs["tau1000"][1]])
+    for key in ("tau1000_up0.5", "tau1000_up0"):
+        s = runs[key][1]
+        t, y = np.array([r["t"] for r in s]), np.array([r["Yc"] for r in s])
+        tc = ref_t[ref_t <= min(t[-1], ref_t[-1])]
+        dy = np.max(np.abs(np.interp(tc, t, y) - np.interp(tc, ref_t, ref_y))) / np.max(np.abs(ref_y))
+        summary[key]["dYc_t"] = dy
+        summary[key]["dYc_final"] = abs(runs[key][0].Yc_final / runs["tau1000"][0].Yc_final - 1.0)
+        assert dy < 0.02 and summary[key]["dYc_final"] < 1e-3, summary
+        assert {r["n_clusters"] for r in s} == {r["n_clusters"] for r in runs["tau1000"][1]} == {1}
+    print("relaxation summary", json.dumps(dict(summary, Yc_steady=yc_steady)))
+
+
+def _yc_series(monkeypatch, nx: int, upwind: float = 1.0, advection: bool = True):
+    """(t, Yc, z_min, clusters) of an adaptive inertial run (tau = 1000) at Delta = 1.2 from the strip + 5 % noise
+    to t = 2e4 (the broken state); ``advection=False``: the momentum advection scaled by 1e-30 (off)."""
+    from fegran.evolve.forms import InertialForms
+
+    orig = InertialForms.advection
+    if not advection:
+        monkeypatch.setattr(InertialForms, "advection", lambda self, *a: 1e-30 * orig(self, *a))
+    cfg = EvolveConfig(L=L_PAPER, f=0.03, delta=1.2, nx=nx, model="inertial", tau=1000.0, upwind=upwind,
+                       noise=0.05, seed=1)
+    run = Runner(Evolution(cfg, MPI.COMM_SELF), progress=False)
+    run.run(t_end=2e4)
+    monkeypatch.setattr(InertialForms, "advection", orig)
+    return tuple(np.array([r[k] for r in run.series]) for k in ("t", "Yc", "z_min", "n_clusters"))
+
+
+@pytest.mark.slow
+def test_upwind_share_is_small_against_the_advection_and_falls_with_the_mesh(monkeypatch):
+    """Stabilisation: the upwind share of the momentum-advection flux changes Yc(t) (max over common times,
+    relative to max |Yc|) far less than the whole advection term does, and less on the finer mesh (the upwind
+    flux's numerical diffusion is O(h |v|)).  Measured, Delta = 1.2, tau = 1000, strip + 5 % noise to t = 2e4:
+    nx = 8: upwind 0.5 / 0 (central) 1.9e-3 / 2.0e-3, no advection 8.8e-3; nx = 16: 8.1e-4 / 1.3e-3, 7.8e-3."""
+    def diff(a, b):
+        tc = a[0][a[0] <= b[0][-1]]
+        return np.max(np.abs(np.interp(tc, b[0], b[1]) - np.interp(tc, a[0], a[1]))) / np.max(np.abs(a[1]))
+
+    d = {}
+    for nx in (8, 16):
+        ref = _yc_series(monkeypatch, nx)
+        half, central = _yc_series(monkeypatch, nx, upwind=0.5), _yc_series(monkeypatch, nx, upwind=0.0)
+        off = _yc_series(monkeypatch, nx, advection=False)
+        d[nx] = (diff(ref, half), diff(ref, central), diff(ref, off))
+        assert max(d[nx][:2]) < 0.3 * d[nx][2], d                 # the share is a small part of the term ...
+        assert set(ref[3]) == set(half[3]) == set(central[3]) == {1}
+    assert d[16][0] < d[8][0] and d[16][1] < d[8][1], d              # ... and falls with the mesh

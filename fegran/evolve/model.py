@@ -1,10 +1,14 @@
-r"""Time-dependent, friction-dominated hydrodynamics of the driven granular gas.
+r"""Time-dependent hydrodynamics of the driven granular gas: the friction-dominated model and the inertial one.
 
 The paper checks its steady theory with time-dependent simulations (its Figs.
 2-4) in which shear viscosity is replaced by a small friction force
-``-n v/tau``.  This module solves the friction-dominated limit of those
-equations (docs/model.md, "Time-dependent model"); the full derivation and the
-scaling constants are in ``docs/evolve.md``.  Summary:
+``-n v/tau``.  This module solves those equations (``EvolveConfig(model="inertial")``:
+density, mass flux ``j = nt v`` in DG0 and temperature, momentum
+``eps (dj/dt + div(j v)) = -D grad(p + q) - j`` with ``eps = tau/t_0``,
+:class:`fegran.evolve.forms.InertialForms`, ``docs/evolve.md`` section 9) and their
+friction-dominated limit ``eps -> 0`` at fixed ``D`` (``model="friction"``, the default;
+docs/model.md, "Time-dependent model"), which the summary below derives; the full
+derivation and the scaling constants are in ``docs/evolve.md``.  Summary of the friction model:
 
 Model (scaled)
 --------------
@@ -226,7 +230,7 @@ class StepResult:
 
 
 class Evolution:
-    """Mesh, space, forms and Newton solver of the theta scheme; state ``u = (nt, pi)``.
+    """Mesh, space, forms and Newton solver of the theta scheme; state ``u = (nt, pi, q)`` (inertial: ``+ j``).
 
     ``u_n`` holds the last accepted level; :meth:`step` tries one step of size
     ``dt`` from it and leaves ``u`` at the new level (or restores ``u = u_n``
