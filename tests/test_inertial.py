@@ -410,3 +410,14 @@ def test_upwind_share_is_small_against_the_advection_and_falls_with_the_mesh(mon
         assert max(d[nx][:2]) < 0.3 * d[nx][2], d                 # the share is a small part of the term ...
         assert set(ref[3]) == set(half[3]) == set(central[3]) == {1}
     assert d[16][0] < d[8][0] and d[16][1] < d[8][1], d              # ... and falls with the mesh
+
+
+@pytest.mark.parametrize("bad", [["--tau", "-1"], ["--tau", "nan"], ["--upwind", "2"], ["--model", "euler"]])
+def test_cli_bad_inertial_input_exit_2_nothing_written(tmp_path, fegran_cmd, bad):
+    out = tmp_path / "never"
+    argv = fegran_cmd + ["evolve", "--delta", "1.2", "--t-end", "10", "--nx", "6", "--model", "inertial",
+                         "--out", str(out), "--json"] + bad
+    p = subprocess.run(argv, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2, p.stderr
+    assert not out.exists()
+    assert json.loads(p.stdout)["ok"] is False
