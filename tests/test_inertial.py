@@ -254,16 +254,16 @@ def test_crank_nicolson_rest_follows_the_tolerance():
 
 def test_start_at_rest_is_not_steady():
     """A start at rest (j = 0, so d nt/dt = 0 at first; uniform p, so no force either) is not a steady state:
-    its energy balance is off, so p moves first, then j; the steady test sees p + q and the force
-    (Evolution.mechanical_rate).  At the relaxed state the mechanical rate is small too."""
+    its energy balance is off, so p moves first, then j; the steady test sees p + q and the change of the
+    inertial force (Evolution.flux_rate).  At the relaxed state the flux is at rest too."""
     cfg = EvolveConfig(L=L_PAPER, f=0.03, delta=0.7, nx=6, ny=2, model="inertial", tau=1000.0, noise=0.01)
     evo = Evolution(cfg, MPI.COMM_SELF)
-    evo.set_initial_state()
-    assert evo.mechanical_rate() == 0.0           # j = 0 and p uniform
     run = Runner(evo, progress=False)
     res = run.run(t_end=1e6, until_steady=True)
-    assert res.steady and res.t_end > 1e3 and evo.mechanical_rate() < 1e-7
     assert run.series[1]["rate"] > 1e-3          # the first step: the pressure's rate
+    assert res.steady and res.t_end > 1e3
+    j = evo.mass_flux()
+    assert np.max(np.hypot(j["jx"], j["jy"])) < 1e-3 * evo.j_scale
 
 
 def test_inertial_resume_equals_unbroken_run(tmp_path):

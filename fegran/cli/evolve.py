@@ -5,8 +5,8 @@ Runs the theta scheme (``--model friction``, the default: momentum without inert
 density plus seeded noise, to ``--t-end`` or until the density's relative
 rate of change ``||nt^{k+1} - nt^k||_2/(dt ||nt^{k+1}||_2)`` stays below
 ``--steady-tol`` for three consecutive steps (``--until-steady``; the inertial
-model also needs the rate of ``p + q`` and the mechanical rate
-``(||j||^2 + ||D grad(p + q)||^2)^{1/2}/||nt||`` below it, docs/evolve.md section 9).  Writes into
+model also needs the same rate of ``p + q`` and the rate of the inertial force
+``eps ||j^{k+1} - j^k||/(dt ||nt||)`` below it, docs/evolve.md section 9).  Writes into
 ``--out``: ``series.csv``/``series.json`` (t, dt, Yc, n_clusters, z_min, mass,
 rate per step), ``density.xdmf`` (snapshots of n/n_c and T), ``density.pvd``
 (the same snapshots as a VTK time series, pieces in ``vtk/``), PNGs of the

@@ -127,12 +127,12 @@ class StepControl:
 class SteadyTest:
     """``--until-steady``: the density's relative rate of change below ``steady_tol`` for ``steady_steps``
     consecutive accepted steps (the count ``steady_count`` survives a resume); the inertial model also
-    needs mechanical equilibrium (:meth:`fegran.evolve.model.Evolution.mechanical_rate`)."""
+    needs the driving pressure and the mass flux to stand still (:meth:`fegran.evolve.model.Evolution.flux_rate`)."""
 
     def _density_rate(self, dt: float) -> float:
         """``||nt^{k+1} - nt^k||_2 / (dt ||nt^{k+1}||_2)`` of the step just solved (before it is accepted);
-        inertial model: the largest of that, the same rate of the driving pressure ``p + q`` and the new
-        level's mechanical rate."""
+        inertial model: the largest of that, the same rate of the driving pressure ``p + q`` and the rate
+        of the inertial force (:meth:`fegran.evolve.model.Evolution.flux_rate`)."""
         evo = self.evo
         nt_new = evo.nt_owned(evo.u)
         nt_old = evo.nt_owned(evo.u_n)
@@ -146,7 +146,7 @@ class SteadyTest:
         P_new, P_old = (np.exp(u.x.array[evo.own_p]) + u.x.array[evo.own_q] for u in (evo.u, evo.u_n))
         num = self.comm.allreduce(float(np.sum((P_new - P_old) ** 2)), op=MPI.SUM)
         den = self.comm.allreduce(float(np.sum(P_new**2)), op=MPI.SUM)
-        return max(rate, math.sqrt(num / den) / dt, evo.mechanical_rate())
+        return max(rate, math.sqrt(num / den) / dt, evo.flux_rate(dt))
 
     def _steady_reached(self, rate: float, steady_tol: float, steady_steps: int) -> bool:
         self.steady_count = self.steady_count + 1 if rate < steady_tol else 0

@@ -452,12 +452,9 @@ class Evolution:
         self._mass_form = dolfinx.fem.form(nt * dx2)                       # exact for P1
         self._ymom_form = dolfinx.fem.form((X[1] - 0.5 * cfg.delta) * nt * dx2)
         if self.inertial:
-            # mechanical equilibrium (the steady test): ||j|| and the friction model's flux ||D grad(p + q)||,
-            # over ||nt||; both vanish at a state at rest, and the force is nonzero on a start at rest (j = 0)
-            c = self._fields(self.u)
-            j = ufl.split(self.u)[3]
-            self._force_form = dolfinx.fem.form((ufl.inner(j, j) + self.D**2 * ufl.inner(c["grad_ptot"], c["grad_ptot"]))
-                                                * self.dx)
+            # the steady test: the rate of change of the inertial force eps j between the levels, over ||nt||
+            dj = ufl.split(self.u)[3] - ufl.split(self.u_n)[3]
+            self._dj2_form = dolfinx.fem.form(ufl.inner(dj, dj) * dx2)
             self._nt2_form = dolfinx.fem.form(nt * nt * dx2)
         # lateral profile rho(y_j) = int_0^1 nt(x, y_j) dx on the horizontal grid lines:
         # those lines are unions of mesh edges, so the trapezoid rule on vertex values is exact
@@ -490,15 +487,16 @@ class Evolution:
         """Discrete mass ``∫ nt dx`` (= f Delta initially)."""
         return self.comm.allreduce(dolfinx.fem.assemble_scalar(self._mass_form), op=MPI.SUM)
 
-    def mechanical_rate(self) -> float:
-        """Inertial model: ``(||j||^2 + ||D grad(p + q)||^2)^{1/2} / ||nt||`` (L2 norms; a rate, lengths in
-        units of L_x): the density's rate of change were the mass flux or the friction model's flux to act.
+    def flux_rate(self, dt: float) -> float:
+        """Inertial model: ``eps ||j^{k+1} - j^k|| / (dt ||nt^{k+1}||)`` between ``u_n`` and ``u`` (L2 norms; a
+        rate, lengths in units of L_x): the change of the inertial force, which the steady test adds to the
+        density's and the pressure's rates.
 
-        A start at rest has ``j = 0`` and ``d nt/dt = 0``, so the density's rate alone would call it steady;
-        at a state at rest both terms vanish (``j = 0``, ``grad(p + q) = 0``)."""
-        f2 = self.comm.allreduce(dolfinx.fem.assemble_scalar(self._force_form), op=MPI.SUM)
+        Not ``||j||`` itself: in a jammed core a discretely divergence-free ``j`` balanced by a non-uniform
+        ``p + q`` is steady (no mass moves, nothing changes); the friction model has the same flux there."""
+        dj2 = self.comm.allreduce(dolfinx.fem.assemble_scalar(self._dj2_form), op=MPI.SUM)
         n2 = self.comm.allreduce(dolfinx.fem.assemble_scalar(self._nt2_form), op=MPI.SUM)
-        return math.sqrt(max(f2, 0.0) / n2)
+        return float(self.eps.value) * math.sqrt(max(dj2, 0.0) / n2) / dt
 
     def diagnostics(self, prominence: float = PROMINENCE) -> dict:
         """``mass, Yc, z_min, n_clusters`` (and the peak positions) of the current state."""
