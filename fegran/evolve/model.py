@@ -1,10 +1,14 @@
-r"""Time-dependent, friction-dominated hydrodynamics of the driven granular gas.
+r"""Time-dependent hydrodynamics of the driven granular gas: the friction-dominated model and the inertial one.
 
 The paper checks its steady theory with time-dependent simulations (its Figs.
 2-4) in which shear viscosity is replaced by a small friction force
-``-n v/tau``.  This module solves the friction-dominated limit of those
-equations (docs/model.md, "Time-dependent model"); the full derivation and the
-scaling constants are in ``docs/evolve.md``.  Summary:
+``-n v/tau``.  This module solves those equations (``EvolveConfig(model="inertial")``:
+density, mass flux ``j = nt v`` in DG0 and temperature, momentum
+``eps (dj/dt + div(j v)) = -D grad(p + q) - j`` with ``eps = tau/t_0``,
+:class:`fegran.evolve.forms.InertialForms`, ``docs/evolve.md`` section 9) and their
+friction-dominated limit ``eps -> 0`` at fixed ``D`` (``model="friction"``, the default;
+docs/model.md, "Time-dependent model"), which the summary below derives; the full
+derivation and the scaling constants are in ``docs/evolve.md``.  Summary of the friction model:
 
 Model (scaled)
 --------------
@@ -226,7 +230,7 @@ class StepResult:
 
 
 class Evolution:
-    """Mesh, space, forms and Newton solver of the theta scheme; state ``u = (nt, pi)``.
+    """Mesh, space, forms and Newton solver of the theta scheme; state ``u = (nt, pi, q)`` (inertial: ``+ j``).
 
     ``u_n`` holds the last accepted level; :meth:`step` tries one step of size
     ``dt`` from it and leaves ``u`` at the new level (or restores ``u = u_n``
@@ -447,6 +451,11 @@ class Evolution:
         dx2 = ufl.Measure("dx", domain=self.msh, metadata={"quadrature_degree": 2})
         self._mass_form = dolfinx.fem.form(nt * dx2)                       # exact for P1
         self._ymom_form = dolfinx.fem.form((X[1] - 0.5 * cfg.delta) * nt * dx2)
+        if self.inertial:
+            # the steady test: the rate of change of the inertial force eps j between the levels, over ||nt||
+            dj = ufl.split(self.u)[3] - ufl.split(self.u_n)[3]
+            self._dj2_form = dolfinx.fem.form(ufl.inner(dj, dj) * dx2)
+            self._nt2_form = dolfinx.fem.form(nt * nt * dx2)
         # lateral profile rho(y_j) = int_0^1 nt(x, y_j) dx on the horizontal grid lines:
         # those lines are unions of mesh edges, so the trapezoid rule on vertex values is exact
         coords = self.V0.tabulate_dof_coordinates()[: self.V0.dofmap.index_map.size_local, :2]
@@ -477,6 +486,17 @@ class Evolution:
     def mass(self) -> float:
         """Discrete mass ``∫ nt dx`` (= f Delta initially)."""
         return self.comm.allreduce(dolfinx.fem.assemble_scalar(self._mass_form), op=MPI.SUM)
+
+    def flux_rate(self, dt: float) -> float:
+        """Inertial model: ``eps ||j^{k+1} - j^k|| / (dt ||nt^{k+1}||)`` between ``u_n`` and ``u`` (L2 norms; a
+        rate, lengths in units of L_x): the change of the inertial force, which the steady test adds to the
+        density's and the pressure's rates.
+
+        Not ``||j||`` itself: in a jammed core a discretely divergence-free ``j`` balanced by a non-uniform
+        ``p + q`` is steady (no mass moves, nothing changes); the friction model has the same flux there."""
+        dj2 = self.comm.allreduce(dolfinx.fem.assemble_scalar(self._dj2_form), op=MPI.SUM)
+        n2 = self.comm.allreduce(dolfinx.fem.assemble_scalar(self._nt2_form), op=MPI.SUM)
+        return float(self.eps.value) * math.sqrt(max(dj2, 0.0) / n2) / dt
 
     def diagnostics(self, prominence: float = PROMINENCE) -> dict:
         """``mass, Yc, z_min, n_clusters`` (and the peak positions) of the current state."""
