@@ -186,9 +186,10 @@ def friction_distance(taus, times=(20.0, 50.0, 100.0), nx: int = 8, **kw):
 
 
 def test_small_tau_recovers_the_friction_trajectory():
-    """(b) The difference to the friction model falls like tau (measured at nx = 8, dt = 2, t <= 100:
-    0.18, 2.0e-2, 1.9e-3, 1.8e-4 for tau = 10, 1, 0.1, 0.01): a factor > 7 per decade."""
-    d = friction_distance((10.0, 1.0, 0.1, 0.01))
+    """(b) The difference to the friction model falls like tau down to the mesh's floor (measured at nx = 8,
+    dt = 2, t <= 100: 0.18, 2.0e-2, 1.8e-3 for tau = 10, 1, 0.1; 3.7e-4 at 0.01 and 1e-3, the floor below):
+    a factor > 7 per decade."""
+    d = friction_distance((10.0, 1.0, 0.1))
     assert d[0] > 0.05                             # tau = 10 is a different trajectory ...
     for a, b in zip(d[:-1], d[1:]):
         assert a / b > 7.0, d                      # ... and the difference is O(tau)
@@ -196,12 +197,14 @@ def test_small_tau_recovers_the_friction_trajectory():
 
 @pytest.mark.slow
 def test_friction_limit_floor_falls_with_the_mesh():
-    """The floor of (b) at tau -> 0 (tau = 1e-6): the energy flux (T + z p) j with the DG0 j differs from the
-    friction model's by O(h^2), so the floor falls with the mesh (measured 1.7e-7 at nx = 8, 5.1e-8 at 16)."""
+    """The floor of (b) at tau -> 0 (tau = 1e-6): the inertial model's force is the gradient of the nodal
+    driving pressure P = p + q (a discrete gradient), the friction model's flux the pointwise
+    ``p grad(log p) + grad q``, and the DG0 j's energy flux a cell mean: they differ by O(h^2), so the floor
+    falls with the mesh (measured 3.7e-4 at nx = 8, 8.3e-5 at 16, 2.1e-5 at 32: ratios 4.5, 3.9)."""
     tight = dict(newton_rtol=1e-13, newton_stol=1e-13)
     f8 = friction_distance((1e-6,), nx=8, **tight)[0]
     f16 = friction_distance((1e-6,), nx=16, **tight)[0]
-    assert f8 < 1e-6 and f8 / f16 > 2.5, (f8, f16)
+    assert f8 < 1e-3 and f8 / f16 > 3.0, (f8, f16)
 
 
 # --------------------------------------------------------------------------- (e) runs: theta, mass, rest, resume, MPI

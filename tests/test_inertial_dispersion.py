@@ -21,6 +21,7 @@ import pytest
 import scipy.linalg as sla
 
 from fegran.evolve.dispersion import Dispersion, sigma_reduced_mobility
+from fegran.evolve.forms import InertialForms
 
 L = 12500.0
 F = 0.030
@@ -107,7 +108,7 @@ def test_dg0_block_layout_of_the_mass_flux():
     a = evo.u.x.array
     a[:] = 0.0
     a[evo.map_j] = np.where(comp == 0, np.sin(3.0 * c[node, 0]), np.cos(2.0 * c[node, 1]))
-    j = ufl.split(evo.u)[3]
+    j = ufl.split(evo.u)[InertialForms.J]
     V0 = compat.function_space(evo.msh, 0, "DG")
     dx = ufl.dx(domain=evo.msh)
     for i, fun in ((0, lambda x: np.sin(3.0 * x[0])), (1, lambda x: np.cos(2.0 * x[1]))):
@@ -122,7 +123,7 @@ def test_dg0_block_layout_of_the_mass_flux():
 
 def test_mode_start_mass_flux_is_the_momentum_balance_of_its_fields():
     """The --init-mode start of an inertial run: its j (the 1D eigenvector's cell values, placed by the DG0
-    layout and the lateral-mode convention j = (jx cos ky, -jy sin ky)) against -D grad(p + q)/(1 + eps sigma)
+    layout and the lateral-mode convention j = (jx cos ky, -jy sin ky)) against -D grad(P)/(1 + eps sigma)
     of the started 2D fields (UFL), the linearised momentum row: the difference is the 2D mesh's (triangle
     gradients of the crossed cells against the 1D cell slope), first order (measured jx 35 %, 18 %; jy 3.0 %,
     1.5 % on 16x12, 32x24), while the other sign of jy would be off by 200 %."""
@@ -141,8 +142,8 @@ def test_mode_start_mass_flux_is_the_momentum_balance_of_its_fields():
         evo.set_initial_state()
         s = evo.mode_sigma
         assert s.imag == 0.0 and s.real > 0
-        nt, pi, q, j = ufl.split(evo.u)
-        jm = -cfg.D * ufl.grad(ufl.exp(pi) + q) / (1.0 + cfg.tau * s.real)
+        nt, pi, q, P, j = ufl.split(evo.u)
+        jm = -cfg.D * ufl.grad(P) / (1.0 + cfg.tau * s.real)       # the force: the nodal P's gradient
         dx = ufl.dx(domain=evo.msh)
 
         def integral(e):

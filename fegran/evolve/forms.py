@@ -138,38 +138,57 @@ class InertialForms(FrictionForms):
     the friction limit of the continuity row is the friction model's row
     exactly, and a steady state (``j = 0``) has ``grad(p + q) = 0`` as there.
     The walls are impermeable weakly, as in the friction model: no boundary
-    term in the continuity row.  Fields ``u = (nt, pi, q, j)``; tests ``(phi, w, r, s)``;
+    term in the continuity row.  Fields ``u = (nt, pi, q, P, j)``; tests ``(phi, w, r, r_P, s)``;
     ``j`` is passed as ``(value, None)``.
+
+    The driving pressure is a nodal (P1) field ``P``, ``P_i = p_i + q_i`` at every node (an
+    algebraic row, vertex rule, like ``q``), so that the force ``-D grad P`` is a discrete
+    gradient.  With ``-D grad(exp(pi) + q)`` instead, its cell mean is not one where ``log p``
+    varies by orders of magnitude across a cell (the edge of a jammed core: ``p`` falls from
+    the gas's to the thermal floor's), and its non-gradient part drives a steady circulation
+    of ``j`` (divergence-free in the discrete sense, so the continuity row never sees it) whose
+    enthalpy flux drains the dead core nodes' tiny energy (measured: ``|j| ~ 13 D P_strip`` at
+    rest, ``p/P_strip ~ 1e-26`` at a core node, and Newton stalling there).
     """
 
     eps: Any = 1.0
     upwind: Any = 1.0
 
-    n_fields = 4
-    names = ("nt", "pi", "q")      #: the scalar (P1) fields; j is the vector (DG0) field 3
+    n_fields = 5
+    names = ("nt", "pi", "q", "P")      #: the scalar (P1) fields; j is the vector (DG0) field J
+    #: index of the nodal driving pressure and of the mass flux among the fields
+    P_FIELD, J = 3, 4
 
     @staticmethod
     def elements() -> list:
         """``(family, degree, shape)`` of the fields, for :func:`fegran.base.dolfinx_compat.mixed_space`."""
-        return [("Lagrange", 1, None)] * 3 + [("DG", 0, (2,))]
+        return [("Lagrange", 1, None)] * 4 + [("DG", 0, (2,))]
 
     def strip_guess(self, strip, x) -> list:
-        """The friction model's guess and ``j = 0``."""
+        """The friction model's guess, ``P = p`` and ``j = 0``."""
         import numpy as np
 
-        return super().strip_guess(strip, x) + [np.zeros((2, x.shape[1]))]
+        g = super().strip_guess(strip, x)
+        return g + [np.exp(g[1]) + g[2], np.zeros((2, x.shape[1]))]
 
     def storage(self, u: Sequence[Field], tests: Sequence[Field]):
         """``nt phi + E w + eps j.s`` (vertex rule; exact for the DG0 ``j``)."""
-        (j, _), (s, _) = u[3], tests[3]
+        (j, _), (s, _) = u[self.J], tests[self.J]
         return super().storage(u, tests) + self.eps * ufl.inner(j, s)
+
+    def algebraic(self, u: Sequence[Field], tests: Sequence[Field]):
+        """``(q - p_j(nt)) r + (P - exp(pi) - q) r_P`` (vertex rule: nodal ``q`` and ``P``)."""
+        (pi, _), (q, _), (P, _) = u[1], u[2], u[self.P_FIELD]
+        r_P = tests[self.P_FIELD][0]
+        return super().algebraic(u, tests) + (P - ufl.exp(pi) - q) * r_P
 
     def operators(self, u: Sequence[Field], tests: Sequence[Field], dx, dxL, ds):
         """Continuity ``-∫ j.grad phi``, energy, momentum ``∫ (D grad(p + q) + j).s`` (no advection:
         :meth:`advection`, a facet term of the 2D run only)."""
         c = self.fields(u)
         (_, g_phi), (w, g_w) = tests[:2]
-        (j, _), (s, _) = u[3], tests[3]
+        (j, _), (s, _) = u[self.J], tests[self.J]
+        grad_P = u[self.P_FIELD][1]
         L = self.L
         p, z = c["p"], c["z"]
         J = ufl.sqrt(p) * (c["F"] * c["t"] / c["t_z"]) * c["grad_p"] + p ** 1.5 * c["F"] * c["grad_z"]
@@ -177,7 +196,7 @@ class InertialForms(FrictionForms):
         # (E + p) v = (T + z p) j and v.grad p = z j.grad p; the source terms lumped as in the friction model
         GE = ufl.inner(-(c["T"] + z * p) * j + J, g_w) * dx \
             + (-z * ufl.inner(j, c["grad_p"]) + L * c["loss"]) * w * dxL - self.wall_flux(c, w, ds)
-        Gj = ufl.inner(self.D * c["grad_ptot"] + j, s) * dx
+        Gj = ufl.inner(self.D * grad_P + j, s) * dx
         return Gn + GE + Gj
 
     def advection(self, u: Sequence[Field], tests: Sequence[Field], n, dS):
@@ -186,7 +205,7 @@ class InertialForms(FrictionForms):
         the upwind flux, the standard stabilisation of a DG advection term; its numerical
         diffusion is O(h |v|); 0: the central flux).  Quadratic in ``j``, so it does not enter the
         linearisation about a state at rest (the dispersion relation)."""
-        (nt, _), (j, _), (s, _) = u[0], u[3], tests[3]
+        (nt, _), (j, _), (s, _) = u[0], u[self.J], tests[self.J]
         vn = ufl.inner(ufl.avg(j), n("+")) / ufl.avg(nt)       # nt is continuous: avg(v).n
         flux = ufl.avg(j) * vn + 0.5 * self.upwind * abs(vn) * (j("+") - j("-"))
         return self.eps * ufl.inner(flux, s("+") - s("-")) * dS

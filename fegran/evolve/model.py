@@ -260,7 +260,8 @@ class Evolution:
         self.own_p = self.map_p[self.map_p < n_owned]
         self.own_q = self.map_q[self.map_q < n_owned]
         if self.inertial:
-            self.Vj, mj = self.W.sub(3).collapse()
+            self.map_P = np.asarray(self.W.sub(InertialForms.P_FIELD).collapse()[1], dtype=np.int32)
+            self.Vj, mj = self.W.sub(InertialForms.J).collapse()
             self.map_j = np.asarray(mj, dtype=np.int32)
             self.own_j = self.map_j[self.map_j < n_owned]
         self.u = dolfinx.fem.Function(self.W)
@@ -335,8 +336,9 @@ class Evolution:
         # size of the lumped terms of R, for the round-off floor of the residual (step())
         scale = abs(nt1) * phi + abs(E1) * w + abs(q1) * r
         if self.inertial:
-            j1, s1 = ufl.split(self.u)[3], test_fns[3]
-            scale = scale + self.eps * (abs(j1[0]) * s1[0] + abs(j1[1]) * s1[1])
+            j1, s1 = ufl.split(self.u)[InertialForms.J], test_fns[InertialForms.J]
+            P1, rP = ufl.split(self.u)[InertialForms.P_FIELD], test_fns[InertialForms.P_FIELD]
+            scale = scale + self.eps * (abs(j1[0]) * s1[0] + abs(j1[1]) * s1[1]) + abs(P1) * rP
         self._scale_form = dolfinx.fem.form(scale * self.dxL)
         self.J_form = dolfinx.fem.form(ufl.derivative(R, self.u, ufl.TrialFunction(self.W)))
 
@@ -453,7 +455,7 @@ class Evolution:
         self._ymom_form = dolfinx.fem.form((X[1] - 0.5 * cfg.delta) * nt * dx2)
         if self.inertial:
             # the steady test: the rate of change of the inertial force eps j between the levels, over ||nt||
-            dj = ufl.split(self.u)[3] - ufl.split(self.u_n)[3]
+            dj = ufl.split(self.u)[InertialForms.J] - ufl.split(self.u_n)[InertialForms.J]
             self._dj2_form = dolfinx.fem.form(ufl.inner(dj, dj) * dx2)
             self._nt2_form = dolfinx.fem.form(nt * nt * dx2)
         # lateral profile rho(y_j) = int_0^1 nt(x, y_j) dx on the horizontal grid lines:
@@ -569,7 +571,7 @@ class Evolution:
         self.u.x.scatter_forward()
         scale = cfg.f * cfg.delta / self.mass()
         a[self.map_n] *= scale
-        a[self.map_q] = self.jamming_pressure(a[self.map_n])
+        self._algebraic_fields(a)
         self.u.x.scatter_forward()
         self.u_n.x.array[:] = self.u.x.array
 
@@ -609,9 +611,15 @@ class Evolution:
             node = np.arange(self.map_j.size) // 2
             val = np.where(comp == 0, jx[node] * np.cos(k * c[node, 1]), -jy[node] * np.sin(k * c[node, 1]))
             a[self.map_j] = cfg.init_amplitude * val
-        a[self.map_q] = self.jamming_pressure(a[self.map_n])
+        self._algebraic_fields(a)
         self.u.x.scatter_forward()
         self.u_n.x.array[:] = self.u.x.array
+
+    def _algebraic_fields(self, a: np.ndarray) -> None:
+        """The nodal fields fixed by the others: ``q = p_j(nt)`` and (inertial model) ``P = p + q``."""
+        a[self.map_q] = self.jamming_pressure(a[self.map_n])
+        if self.inertial:
+            a[self.map_P] = np.exp(a[self.map_p]) + a[self.map_q]
 
     def set_state(self, nt: Callable, T: Callable, j: Optional[Callable] = None) -> None:
         """Start from given fields: ``nt(x)``, ``T(x)`` and (inertial model) the mass flux ``j(x)``
@@ -631,7 +639,7 @@ class Evolution:
             if j is not None:
                 gj.interpolate(j)
             a[self.map_j] = gj.x.array
-        a[self.map_q] = self.jamming_pressure(a[self.map_n])
+        self._algebraic_fields(a)
         self.u.x.scatter_forward()
         self.u_n.x.array[:] = self.u.x.array
 
