@@ -123,13 +123,25 @@ class SteadyTest:
     consecutive accepted steps (the count ``steady_count`` survives a resume)."""
 
     def _density_rate(self, dt: float) -> float:
-        """``||nt^{k+1} - nt^k||_2 / (dt ||nt^{k+1}||_2)`` of the step just solved (before it is accepted)."""
+        """``||nt^{k+1} - nt^k||_2 / (dt ||nt^{k+1}||_2)`` of the step just solved (before it is accepted).
+
+        Inertial model: the larger of that and the mass flux's rate ``rms(j^{k+1} - j^k) / (dt j_scale)``
+        (``j_scale = D P_strip``).  The density alone is not enough: a run starts with ``j = 0``, so
+        ``d nt/dt = -div j`` is ~0 for the first steps while ``j`` grows, and the density test alone
+        would call the initial state steady.
+        """
         evo = self.evo
         nt_new = evo.nt_owned(evo.u)
         nt_old = evo.nt_owned(evo.u_n)
         num = self.comm.allreduce(float(np.sum((nt_new - nt_old) ** 2)), op=MPI.SUM)
         den = self.comm.allreduce(float(np.sum(nt_new**2)), op=MPI.SUM)
-        return math.sqrt(num / den) / dt
+        rate = math.sqrt(num / den) / dt
+        if getattr(evo, "inertial", False):
+            dj = evo.u.x.array[evo.own_j] - evo.u_n.x.array[evo.own_j]
+            sq = self.comm.allreduce(float(np.sum(dj**2)), op=MPI.SUM)
+            size = self.comm.allreduce(int(dj.size), op=MPI.SUM)
+            rate = max(rate, math.sqrt(sq / max(size, 1)) / (dt * evo.j_scale))
+        return rate
 
     def _steady_reached(self, rate: float, steady_tol: float, steady_steps: int) -> bool:
         self.steady_count = self.steady_count + 1 if rate < steady_tol else 0
