@@ -27,3 +27,73 @@ def test_inertial_steady_state_is_still_detected():
                        init="uniform", noise=0.0)
     res = Runner(Evolution(cfg), out=None, progress=False).run(t_end=1e3, until_steady=True, steady_tol=1e-9)
     assert res.steady and res.steps == 3
+
+
+def _tiny_settings(taus=(1000.0,)):
+    return {"inertial": {"delta": 2.0, "nx": 4, "seeds": 1, "taus": list(taus), "t_end": 6e4, "jr": False,
+                         "disp_cells": 40}}
+
+
+def test_selection_study_passes_the_model_on(tmp_path):
+    """SelectionStudy hands model, tau and upwind to every run's EvolveConfig, and its cache key holds them:
+    a folder with a friction run is refused to the inertial study of the same point (before any run)."""
+    from fegran.evolve.selection import SelectionStudy
+
+    kw = dict(L=L, f=0.03, deltas=[2.0], seeds=[0], crs=CRS, nx=4, t_end=20.0)
+    inert = SelectionStudy(model="inertial", tau=10.0, upwind=0.5, **kw)
+    cfg = inert.config(2.0, 0)
+    assert (cfg.model, cfg.tau, cfg.upwind) == ("inertial", 10.0, 0.5)
+    assert SelectionStudy(**kw).config(2.0, 0).model == "friction"
+    SelectionStudy(**kw).run(tmp_path)
+    with pytest.raises(ParameterError, match="other parameters"):
+        inert.run(tmp_path)
+
+
+@pytest.fixture(scope="module")
+def tiny_stage(tmp_path_factory):
+    """The stage on a tiny box (Delta = 2, 4 x 8 cells, one seed, friction and tau = 1000, to t = 6e4)."""
+    from fegran.reproduce.cache import Context
+    from fegran.reproduce.inertial import stage_inertial
+
+    out = tmp_path_factory.mktemp("inertial")
+    ctx = Context(out=out, mode="tiny", settings=_tiny_settings())
+    return ctx, stage_inertial(ctx)
+
+
+def test_first_stage_slows_down_as_linear_theory_says(tiny_stage):
+    """Time runs against the dispersion relation (independent: 2D nonlinear runs vs 1D linear rates): the time
+    to the first dense cluster grows with inertia by the factor sigma_max(friction)/sigma_max(tau) (1.24 at
+    tau = 1000), to 15 % (measured 5 %: the nonlinear end of the first stage is not in the linear rate).
+    Both models end in the same cluster: the steady states are the same (v = 0)."""
+    from fegran.reproduce.inertial import comparisons
+
+    _, res = tiny_stage
+    rows = {r.quantity: r for r in comparisons(res)}
+    slow = rows["slow-down of the first stage: t_dense / t_dense(friction)"]
+    assert float(slow.b.value) > 1.2                      # inertia slows the growth (sigma_max 3.03e-4 -> 2.44e-4)
+    assert abs(slow.agreement) < 0.15
+    assert abs(rows["final single cluster, mean abs Yc"].agreement) < 1e-4
+    fr, tau = res["cases"]["grossman"]["rows"]
+    assert fr["runs"][0]["t_single"] is not None and tau["runs"][0]["t_single"] is not None
+
+
+def test_report_section_rows_and_cached_runs(tiny_stage):
+    """The section's rows read back as comparison rows with finite agreements; a second stage call reads
+    every run back from its folder (no steps)."""
+    import math
+    import time
+
+    from fegran.reproduce.inertial import report_lines, stage_inertial
+    from fegran.reproduce.report import comparison_rows
+
+    ctx, res = tiny_stage
+    text = "\n".join(report_lines(res))
+    rows = comparison_rows(text)
+    assert {r["quantity"] for r in rows} >= {"mean nucleated count vs the paper's Delta/Delta_c",
+                                            "median time to a single cluster", "final single cluster, mean abs Yc"}
+    assert all(math.isfinite(float(r["agreement"].split()[0])) for r in rows)
+    assert "| inertial, tau = 1000 |" in text and "| friction (tau -> 0) |" in text
+    again = stage_inertial(ctx)
+    for a, b in zip(res["cases"]["grossman"]["rows"], again["cases"]["grossman"]["rows"]):
+        assert [r["steps"] for r in a["runs"]] == [r["steps"] for r in b["runs"]]
+        assert [r["t_single"] for r in a["runs"]] == [r["t_single"] for r in b["runs"]]

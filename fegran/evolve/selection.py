@@ -153,6 +153,11 @@ class SelectionStudy:
     t_end: float = 1e6
     dt_max: float = 1000.0
     steady_tol: float = 1e-9
+    #: the time-dependent model and its parameters, passed on to every run's EvolveConfig
+    #: ("friction", or "inertial" with the friction time ``tau`` and the advection's ``upwind`` share)
+    model: str = "friction"
+    tau: float = 1000.0
+    upwind: float = 1.0
 
     def validate(self) -> "SelectionStudy":
         if not len(self.deltas):
@@ -170,7 +175,13 @@ class SelectionStudy:
 
     def config(self, delta: float, seed: int) -> EvolveConfig:
         return EvolveConfig(L=self.L, f=self.f, delta=float(delta), crs=self.crs, nx=int(self.nx), D=self.D,
-                            noise=self.noise, seed=int(seed), dt_max=self.dt_max)
+                            noise=self.noise, seed=int(seed), dt_max=self.dt_max, model=self.model, tau=self.tau,
+                            upwind=self.upwind)
+
+    def model_key(self) -> dict:
+        """The model and, for the inertial one, its ``tau`` and ``upwind`` (in the study's result)."""
+        return {"model": self.model} if self.model == "friction" else \
+            {"model": self.model, "tau": self.tau, "upwind": self.upwind}
 
     def key(self) -> dict:
         """What a cached run must match (everything that defines its result)."""
@@ -258,7 +269,7 @@ class SelectionStudy:
             allrecs.update(part)
         runs = [allrecs[j] for j in jobs]
         return {"L": self.L, "f": self.f, "crs": self.crs.name, "nx": self.nx, "D": self.D, "noise": self.noise,
-                "t_end": self.t_end, "dt_max": self.dt_max, "runs": runs,
+                "t_end": self.t_end, "dt_max": self.dt_max, **self.model_key(), "runs": runs,
                 "per_delta": [summarise([r for r in runs if r["delta"] == float(d)]) for d in self.deltas]}
 
 
@@ -290,7 +301,7 @@ def collect(study: "SelectionStudy", out: PathLike) -> dict:
     per = [summarise([r for r in runs if r["delta"] == float(d)]) for d in study.deltas
            if any(r["delta"] == float(d) for r in runs)]
     return {"L": study.L, "f": study.f, "crs": study.crs.name, "nx": study.nx, "D": study.D, "noise": study.noise,
-            "t_end": study.t_end, "dt_max": study.dt_max, "runs": runs, "per_delta": per,
+            "t_end": study.t_end, "dt_max": study.dt_max, **study.model_key(), "runs": runs, "per_delta": per,
             "complete": len(runs) == len(study.deltas) * len(study.seeds) and all(r["finished"] for r in runs)}
 
 
@@ -312,12 +323,14 @@ def summarise(runs: List[dict]) -> dict:
 
 def predictions(study: SelectionStudy, delta_c: float, cells: Optional[int] = None) -> List[dict]:
     """Per Delta: the fastest admissible mode ``m pi/Delta`` of the dispersion relation
-    (:class:`fegran.evolve.dispersion.Dispersion` at the study's ``L, f, crs, D``; ``cells`` of its 1D
+    (:class:`fegran.evolve.dispersion.Dispersion` at the study's ``L, f, crs, D`` and model; ``cells`` of its 1D
     mesh, default the class's), the count it predicts (:func:`clusters_of_mode`, both signs), the
     runner-up mode (how close the competition is) and the paper's ``Delta/Delta_c``."""
     from fegran.evolve.dispersion import Dispersion
 
     kw = {} if cells is None else {"cells": int(cells)}
+    if study.model != "friction":
+        kw.update(model=study.model, tau=study.tau)
     disp = Dispersion(study.L, study.f, study.crs, D=study.D, **kw)
     out = []
     for d in study.deltas:

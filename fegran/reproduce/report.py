@@ -19,6 +19,7 @@ from typing import Dict, List, Optional, Sequence
 from fegran.base.jsonutil import write_text_atomic
 from fegran.reproduce.cache import Context
 from fegran.reproduce.dynamics import report_lines as dynamics_report_lines
+from fegran.reproduce.inertial import report_lines as inertial_report_lines
 from fegran.reproduce.phase import report_section as phase_report_section
 from fegran.reproduce.selection import report_lines as selection_report_lines
 from fegran.reproduce.durations import MEASURED, format_record
@@ -301,6 +302,7 @@ def write_report(ctx: Context, durations: Optional[dict] = None) -> Path:
     lines += states_report_section(r.get("states") or {})
     lines += phase_report_section(r.get("phase"))
     lines += selection_report_lines(r.get("selection"))
+    lines += inertial_report_lines(r.get("inertial"))
     lines += ["", "## The known fidelity gap", "",
               "With the Grossman constitutive relations as reconstructed in `docs/model.md`, the strip state at the "
               "paper's showcase point is linearly stable (f = 0.0378 lies above the upper end f2 of the "

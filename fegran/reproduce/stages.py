@@ -524,3 +524,9 @@ from fegran.reproduce.dynamics import DYNAMICS_KEYS, DYNAMICS_SETTINGS, stage_dy
 for _mode, _s in DYNAMICS_SETTINGS.items():
     SETTINGS[_mode].update(_s)
 STAGES.append(Stage("dynamics", stage_dynamics, DYNAMICS_KEYS, title="Dispersion relation and critical slowing down"))
+
+# issue 12: Fig. 4's run with the inertial model at several tau (own module)
+from fegran.reproduce.inertial import INERTIAL_KEYS, INERTIAL_SETTINGS, stage_inertial  # noqa: E402
+for _mode, _s in INERTIAL_SETTINGS.items():
+    SETTINGS[_mode].update(_s)
+STAGES.append(Stage("inertial", stage_inertial, INERTIAL_KEYS, title="Inertia: Fig. 4's run at several tau"))
