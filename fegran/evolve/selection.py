@@ -321,17 +321,19 @@ def summarise(runs: List[dict]) -> dict:
             "finished": [r.get("finished", True) for r in runs]}
 
 
-def predictions(study: SelectionStudy, delta_c: float, cells: Optional[int] = None) -> List[dict]:
+def predictions(study: SelectionStudy, delta_c: float, cells: Optional[int] = None, disp=None) -> List[dict]:
     """Per Delta: the fastest admissible mode ``m pi/Delta`` of the dispersion relation
     (:class:`fegran.evolve.dispersion.Dispersion` at the study's ``L, f, crs, D`` and model; ``cells`` of its 1D
     mesh, default the class's), the count it predicts (:func:`clusters_of_mode`, both signs), the
-    runner-up mode (how close the competition is) and the paper's ``Delta/Delta_c``."""
+    runner-up mode (how close the competition is) and the paper's ``Delta/Delta_c``.  ``disp``: a
+    Dispersion of the study's point already built (it is then used as it is)."""
     from fegran.evolve.dispersion import Dispersion
 
-    kw = {} if cells is None else {"cells": int(cells)}
-    if study.model != "friction":
-        kw.update(model=study.model, tau=study.tau)
-    disp = Dispersion(study.L, study.f, study.crs, D=study.D, **kw)
+    if disp is None:
+        kw = {} if cells is None else {"cells": int(cells)}
+        if study.model != "friction":
+            kw.update(model=study.model, tau=study.tau)
+        disp = Dispersion(study.L, study.f, study.crs, D=study.D, **kw)
     out = []
     for d in study.deltas:
         rows = sorted(disp.modes(float(d))["modes"], key=lambda r: -r["sigma"])

@@ -38,7 +38,7 @@ PAPER_T_FIRST, PAPER_T_LAST = 650.0, 7000.0
 INERTIAL_SETTINGS: Dict[str, Dict[str, object]] = {
     # quick: the mechanics of the comparison only (coarse mesh, capped runs: counts, not the single-cluster time)
     "quick": {"inertial": {"delta": 5.0, "nx": 6, "seeds": 2, "taus": [1.0, 100.0, 1000.0], "t_end": 3e4,
-                           "jr": False, "disp_cells": 120}},
+                           "jr": False, "disp_cells": 200}},
     "full": {"inertial": {"delta": 5.0, "nx": 12, "seeds": 2, "taus": [1.0, 100.0, 1000.0], "t_end": 3e6,
                           "jr": True, "disp_cells": 200}},
 }
@@ -102,8 +102,9 @@ def stage_inertial(ctx: Context) -> dict:
             if dc is None:
                 dc = solve_stability(st.L, st.f, st.crs, cells=cells).delta_c
             opts = {} if m["model"] == "friction" else {"model": "inertial", "tau": m["tau"]}
-            k_max, s_max = Dispersion(st.L, st.f, st.crs, D=st.D, cells=cells, **opts).k_max()
-            pred = predictions(st, dc, cells=cells)[0]
+            disp = Dispersion(st.L, st.f, st.crs, D=st.D, cells=cells, **opts)
+            k_max, s_max = disp.k_max()
+            pred = predictions(st, dc, disp=disp)[0]
             rows.append({**m, "label": _label(m), "runs": res["runs"], "per_delta": res["per_delta"][0],
                          "k_max": k_max, "sigma_max": s_max, "prediction": pred, "nx": st.nx,
                          "ny": res["runs"][0]["ny"], "seconds": time.perf_counter() - t0})
