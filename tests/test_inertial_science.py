@@ -97,3 +97,23 @@ def test_report_section_rows_and_cached_runs(tiny_stage):
     for a, b in zip(res["cases"]["grossman"]["rows"], again["cases"]["grossman"]["rows"]):
         assert [r["steps"] for r in a["runs"]] == [r["steps"] for r in b["runs"]]
         assert [r["t_single"] for r in a["runs"]] == [r["t_single"] for r in b["runs"]]
+
+
+def test_cli_selection_with_the_inertial_model(tmp_path, fegran_cmd):
+    """``fegran selection --model inertial --tau``: the JSON names the model and tau and its runs are the
+    inertial model's (their stored config); a bad tau is refused (exit 2, nothing written)."""
+    import subprocess
+
+    bad = tmp_path / "bad"
+    p = subprocess.run(fegran_cmd + ["selection", "--deltas", "2", "--model", "inertial", "--tau", "-1", "--out",
+                                     str(bad), "--json"], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and "tau" in p.stdout and not bad.exists()
+    out = tmp_path / "ok"
+    p = subprocess.run(fegran_cmd + ["selection", "--deltas", "2", "--seeds", "1", "--nx", "4", "--t-end", "50",
+                                     "--model", "inertial", "--tau", "10", "--no-predict", "--out", str(out), "--json"],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    res = json.loads(p.stdout)
+    assert (res["model"], res["tau"]) == ("inertial", 10.0)
+    run = json.loads((out / "delta2_seed0" / "selection.json").read_text())
+    assert (run["config"]["model"], run["config"]["tau"]) == ("inertial", 10.0)

@@ -34,9 +34,12 @@ def _study(args):
     require_finite("D", args.D, 1e-6, 1e6, "in [1e-6, 1e6] (friction mobility)")
     if not (args.t_end > 0 and math.isfinite(args.t_end)):
         raise ParameterError("t-end", args.t_end, "> 0 (finite)")
+    if args.model == "inertial":
+        require_finite("tau", args.tau, 1e-6, 1e8, "in [1e-6, 1e8] (friction time, units of t_0)")
+        require_finite("upwind", args.upwind, 0.0, 1.0, "in [0, 1] (1: upwind momentum flux, 0: central)")
     return SelectionStudy(L=L, f=args.f, deltas=deltas, seeds=list(range(args.seeds)), crs=crs, nx=args.nx, D=args.D,
                           noise=args.noise, t_end=args.t_end, dt_max=args.dt_max,
-                          steady_tol=args.steady_tol).validate()
+                          steady_tol=args.steady_tol, model=args.model, tau=args.tau, upwind=args.upwind).validate()
 
 
 def cmd_selection(args) -> int:
@@ -66,7 +69,8 @@ def cmd_selection(args) -> int:
         if st.delta_c:
             res["png"] = selection_png([res], out / "selection.png", st.delta_c, res.get("predictions"),
                                        title=f"L = {args.L:g}, f = {study.f:g} ({study.crs.name} CRs), "
-                                             f"nx = {study.nx}, D = {study.D:g}, noise {study.noise:g}")
+                                             f"nx = {study.nx}, D = {study.D:g}, noise {study.noise:g}"
+                                             + (f", inertial tau = {study.tau:g}" if study.model == "inertial" else ""))
         write_json_atomic(out / "selection.json", res)
     res["L_paper"] = float(args.L)
     emit(args, res, human=lambda r: "\n".join(
@@ -89,6 +93,11 @@ def register(subparsers) -> None:
     p.add_argument("--t-end", type=float, default=1e6, help="time cap of each run (runs stop when steady)")
     p.add_argument("--dt-max", type=float, default=1e4, help="largest time step")
     p.add_argument("--steady-tol", type=float, default=1e-9, help="steady-state tolerance on the relative rate")
+    p.add_argument("--model", choices=["friction", "inertial"], default="friction",
+                   help="time-dependent model of every run (fegran evolve --model)")
+    p.add_argument("--tau", type=float, default=1000.0, help="--model inertial: friction time eps = tau/t_0")
+    p.add_argument("--upwind", type=float, default=1.0,
+                   help="--model inertial: upwind share of the momentum-advection flux (1 upwind, 0 central)")
     p.add_argument("--predict", action=argparse.BooleanOptionalAction, default=True,
                    help="the fastest admissible mode of the dispersion relation (fegran.evolve.dispersion)")
     p.add_argument("--out", default="results/selection", help="output directory (one subfolder per run)")

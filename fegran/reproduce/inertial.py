@@ -232,7 +232,9 @@ def report_lines(res: Optional[dict]) -> List[str]:
                 f"{', '.join('not by the cap' if r['t_single'] is None else _g(r['t_single']) for r in rr)} | "
                 f"{'; '.join(_final(r) for r in rr)} | {', '.join(str(r['steps']) for r in rr)} | "
                 f"{(f'{min(walls):.0f}-{max(walls):.0f}' if walls else '–')} |")
-        lines.append("")
+        walls = [r["wall_time"] for row in c["rows"] for r in row["runs"] if r.get("wall_time") is not None]
+        lines += ["", f"Measured wall time of these {len(walls)} runs (serial, each on its own): {sum(walls):.0f} s in all "
+                  "(the stage's own seconds, with the dispersion relations, are in the durations table).", ""]
     rows = comparisons(res)
     if rows:
         lines += comparison_table(rows) + [""]
