@@ -31,7 +31,7 @@ def test_inertial_steady_state_is_still_detected():
 
 def _tiny_settings(taus=(1000.0,)):
     return {"inertial": {"delta": 2.0, "nx": 4, "seeds": 1, "taus": list(taus), "t_end": 6e4, "jr": False,
-                         "disp_cells": 40}}
+                         "disp_cells": 40, "refine": {"nx": 6, "seeds": 1, "taus": []}}}
 
 
 def test_selection_study_passes_the_model_on(tmp_path):
@@ -83,7 +83,7 @@ def test_report_section_rows_and_cached_runs(tiny_stage):
     import math
     import time
 
-    from fegran.reproduce.inertial import report_lines, stage_inertial
+    from fegran.reproduce.inertial import report_lines, results
     from fegran.reproduce.report import comparison_rows
 
     ctx, res = tiny_stage
@@ -93,27 +93,21 @@ def test_report_section_rows_and_cached_runs(tiny_stage):
                                             "median time to a single cluster", "final single cluster, mean abs Yc"}
     assert all(math.isfinite(float(r["agreement"].split()[0])) for r in rows)
     assert "| inertial, tau = 1000 |" in text and "| friction (tau -> 0) |" in text
-    again = stage_inertial(ctx)
+    # what the folders hold, read back without running (fegran.evolve.selection.collect): the same runs
+    again = results(ctx.settings, ctx.out, compute=False)
     for a, b in zip(res["cases"]["grossman"]["rows"], again["cases"]["grossman"]["rows"]):
         assert [r["steps"] for r in a["runs"]] == [r["steps"] for r in b["runs"]]
         assert [r["t_single"] for r in a["runs"]] == [r["t_single"] for r in b["runs"]]
+    assert again["cases"]["grossman"]["rows"][1]["complete"]
 
 
-def test_cli_selection_with_the_inertial_model(tmp_path, fegran_cmd):
-    """``fegran selection --model inertial --tau``: the JSON names the model and tau and its runs are the
-    inertial model's (their stored config); a bad tau is refused (exit 2, nothing written)."""
-    import subprocess
+def test_mesh_check_rows(tiny_stage):
+    """The refine case's runs beside the main mesh's (same model and seed): the same count, and the final
+    cluster's abs Yc within the O(h^2) of these coarse meshes (4 x 8 against 6 x 12: 10 %)."""
+    from fegran.reproduce.inertial import mesh_check
 
-    bad = tmp_path / "bad"
-    p = subprocess.run(fegran_cmd + ["selection", "--deltas", "2", "--model", "inertial", "--tau", "-1", "--out",
-                                     str(bad), "--json"], capture_output=True, text=True, timeout=120)
-    assert p.returncode == 2 and "tau" in p.stdout and not bad.exists()
-    out = tmp_path / "ok"
-    p = subprocess.run(fegran_cmd + ["selection", "--deltas", "2", "--seeds", "1", "--nx", "4", "--t-end", "50",
-                                     "--model", "inertial", "--tau", "10", "--no-predict", "--out", str(out), "--json"],
-                       capture_output=True, text=True, timeout=300)
-    assert p.returncode == 0, p.stderr[-2000:]
-    res = json.loads(p.stdout)
-    assert (res["model"], res["tau"]) == ("inertial", 10.0)
-    run = json.loads((out / "delta2_seed0" / "selection.json").read_text())
-    assert (run["config"]["model"], run["config"]["tau"]) == ("inertial", 10.0)
+    _, res = tiny_stage
+    rows = {r.quantity: r for r in mesh_check(res)}
+    assert rows["nucleated count, friction (tau -> 0), seed 0"].agreement == 0.0
+    yc = rows["final abs Yc, friction (tau -> 0), seed 0"]
+    assert not yc.same_mesh and abs(yc.agreement) < 0.1

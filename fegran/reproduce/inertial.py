@@ -39,8 +39,10 @@ INERTIAL_SETTINGS: Dict[str, Dict[str, object]] = {
     # quick: the mechanics of the comparison only (coarse mesh, capped runs: counts, not the single-cluster time)
     "quick": {"inertial": {"delta": 5.0, "nx": 6, "seeds": 2, "taus": [1.0, 100.0, 1000.0], "t_end": 3e4,
                            "jr": False, "disp_cells": 200}},
-    "full": {"inertial": {"delta": 5.0, "nx": 12, "seeds": 2, "taus": [1.0, 100.0, 1000.0], "t_end": 3e6,
-                          "jr": True, "disp_cells": 200}},
+    # full: the comparison on the 8 x 40 mesh (an inertial run costs ~10x a friction one per step: the LU of the
+    # mixed system with the DG0 flux has 7x the factor entries), and a mesh check on 12 x 60 for one seed
+    "full": {"inertial": {"delta": 5.0, "nx": 8, "seeds": 2, "taus": [1.0, 100.0, 1000.0], "t_end": 3e6,
+                          "jr": True, "disp_cells": 200, "refine": {"nx": 12, "seeds": 1, "taus": [1000.0]}}},
 }
 INERTIAL_KEYS = ["inertial"]
 
@@ -48,18 +50,31 @@ F_GROSSMAN = 0.030
 
 
 def cases(settings: dict) -> List[dict]:
-    """``{key, crs, f, label}`` of each CR case of the settings (Grossman at f = 0.030; JR at the paper's f)."""
+    """``{key, crs, f, label, nx, seeds, taus}`` of each case of the settings: Grossman at f = 0.030, JR at the
+    paper's f (``jr``), and the mesh check (``refine``: Grossman on a finer mesh, fewer seeds and taus)."""
     from fegran.reproduce.stages import F_PAPER
 
-    out = [{"key": "grossman", "crs": "grossman", "f": F_GROSSMAN, "label": f"Grossman CRs, f = {F_GROSSMAN:g}"}]
-    if settings["inertial"].get("jr"):
-        out.append({"key": "jr", "crs": "jr", "f": F_PAPER, "label": f"JR CRs, paper's f = {F_PAPER:g}"})
+    s = settings["inertial"]
+    base = {"nx": int(s["nx"]), "seeds": int(s["seeds"]), "taus": [float(t) for t in s["taus"]]}
+    out = [{"key": "grossman", "crs": "grossman", "f": F_GROSSMAN, "label": f"Grossman CRs, f = {F_GROSSMAN:g}", **base}]
+    if s.get("jr"):
+        out.append({"key": "jr", "crs": "jr", "f": F_PAPER, "label": f"JR CRs, paper's f = {F_PAPER:g}", **base})
+    ref = s.get("refine")
+    if ref:
+        out.append({"key": "grossman_refine", "crs": "grossman", "f": F_GROSSMAN, "refines": "grossman",
+                    "label": f"Grossman CRs, f = {F_GROSSMAN:g}, mesh check nx = {int(ref['nx'])}",
+                    "nx": int(ref["nx"]), "seeds": int(ref["seeds"]), "taus": [float(t) for t in ref["taus"]]})
     return out
 
 
-def models(settings: dict) -> List[dict]:
-    """The friction model first (the reference), then the inertial model at each tau."""
-    return [{"model": "friction"}] + [{"model": "inertial", "tau": float(t)} for t in settings["inertial"]["taus"]]
+def models(case: dict) -> List[dict]:
+    """The friction model first (the reference), then the inertial model at each tau of the case."""
+    return [{"model": "friction"}] + [{"model": "inertial", "tau": float(t)} for t in case["taus"]]
+
+
+def folder(case: dict, m: dict) -> str:
+    """The runs' folder under ``OUT/inertial/`` of one case and model (the mesh in the name)."""
+    return f"{case['crs']}_nx{case['nx']}_{_tag(m)}"
 
 
 def _tag(m: dict) -> str:
@@ -79,38 +94,52 @@ def study(settings: dict, case: dict, m: dict):
     s = settings["inertial"]
     crs = get_crs(case["crs"])
     return SelectionStudy(L=crs.convert_L(L_PAPER), f=case["f"], deltas=[float(s["delta"])],
-                          seeds=list(range(int(s["seeds"]))), crs=crs, nx=int(s["nx"]), dt_max=1e4,
+                          seeds=list(range(case["seeds"])), crs=crs, nx=case["nx"], dt_max=1e4,
                           t_end=float(s["t_end"]), **m)
 
 
 def stage_inertial(ctx: Context) -> dict:
     """Every (case, model, seed) run, each model's dispersion maximum and fastest admissible mode."""
+    return results(ctx.settings, ctx.out, compute=True)
+
+
+def results(settings: dict, out, compute: bool = True) -> dict:
+    """The stage's result; ``compute=False``: from what ``OUT/inertial/`` holds, running nothing
+    (:func:`fegran.evolve.selection.collect`: unfinished runs from their checkpoints, marked so)."""
     from fegran.evolve.dispersion import Dispersion
-    from fegran.evolve.selection import predictions
+    from fegran.evolve.selection import collect, predictions
     from fegran.strip.stability import solve_stability
 
-    s = ctx.settings["inertial"]
+    s = settings["inertial"]
     cells = int(s["disp_cells"])
-    out = {"delta": float(s["delta"]), "t_end": float(s["t_end"]), "cases": {}}
-    for case in cases(ctx.settings):
+    res = {"delta": float(s["delta"]), "t_end": float(s["t_end"]), "cases": {}}
+    disps: Dict[tuple, tuple] = {}               # one dispersion relation per (CR set, model, tau)
+    for case in cases(settings):
         rows = []
         dc = None
-        for m in models(ctx.settings):
-            st = study(ctx.settings, case, m)
+        for m in models(case):
+            st = study(settings, case, m)
             t0 = time.perf_counter()
-            res = st.run(ctx.out / "inertial" / f"{case['key']}_{_tag(m)}")
+            where = out / "inertial" / folder(case, m)
+            got = st.run(where) if compute else collect(st, where)
+            if not got["runs"]:
+                continue
             if dc is None:
                 dc = solve_stability(st.L, st.f, st.crs, cells=cells).delta_c
-            opts = {} if m["model"] == "friction" else {"model": "inertial", "tau": m["tau"]}
-            disp = Dispersion(st.L, st.f, st.crs, D=st.D, cells=cells, **opts)
-            k_max, s_max = disp.k_max()
-            pred = predictions(st, dc, disp=disp)[0]
-            rows.append({**m, "label": _label(m), "runs": res["runs"], "per_delta": res["per_delta"][0],
+            key = (case["crs"], m["model"], m.get("tau"))
+            if key not in disps:
+                opts = {} if m["model"] == "friction" else {"model": "inertial", "tau": m["tau"]}
+                disp = Dispersion(st.L, st.f, st.crs, D=st.D, cells=cells, **opts)
+                disps[key] = (*disp.k_max(), predictions(st, dc, disp=disp)[0])
+            k_max, s_max, pred = disps[key]
+            rows.append({**m, "label": _label(m), "runs": got["runs"], "per_delta": got["per_delta"][0],
                          "k_max": k_max, "sigma_max": s_max, "prediction": pred, "nx": st.nx,
-                         "ny": res["runs"][0]["ny"], "seconds": time.perf_counter() - t0})
-        out["cases"][case["key"]] = {**case, "delta_c": dc, "delta_over_delta_c": float(s["delta"]) / dc,
-                                     "cells": cells, "rows": rows}
-    return out
+                         "ny": got["runs"][0]["ny"], "complete": got.get("complete", True),
+                         "seconds": time.perf_counter() - t0})
+        if rows:
+            res["cases"][case["key"]] = {**case, "delta_c": dc, "delta_over_delta_c": float(s["delta"]) / dc,
+                                         "cells": cells, "rows": rows}
+    return res
 
 
 # ---------------------------------------------------------------------------
@@ -146,40 +175,47 @@ def comparisons(res: dict) -> List:
     rows = []
     for c in (res.get("cases") or {}).values():
         ref = c["rows"][0]
-        mesh = f"{ref['nx']} x {ref['ny']} graded box (P1), {len(ref['runs'])} seeds"
-        n_ref = _mean(ref["per_delta"]["n_nucleated"])
-        ts_ref = _median(ref["per_delta"]["t_single"])
-        yc_ref = _mean([abs(r["Yc_final"]) for r in ref["runs"] if r.get("finished", True) and r["n_clusters_final"] == 1])
+        if ref["model"] != "friction":
+            continue
         for row in c["rows"]:
-            pd = row["per_delta"]
-            n = _mean(pd["n_nucleated"])
             meth = f"time runs, {row['label']} ({c['label']})"
+            n = _mean([r["n_nucleated"] for r in row["runs"]])
+            mesh = f"{row['nx']} x {row['ny']} graded box (P1), {len(row['runs'])} seeds"
             if row is not ref:
                 fr = f"time runs, friction model ({c['label']})"
-                if n is not None and n_ref:
-                    rows.append(Comparison(f"mean nucleated count, Delta = {res['delta']:g}",
-                                           Side(meth, mesh, f"{n:.2f} ({', '.join(map(str, pd['n_nucleated']))})"),
-                                           Side(fr, mesh, f"{n_ref:.2f} ({', '.join(map(str, ref['per_delta']['n_nucleated']))})"),
-                                           n / n_ref - 1.0, "ratio - 1"))
-                ts = _median(pd["t_single"])
-                if ts is not None and ts_ref is not None:
-                    rows.append(Comparison("median time to a single cluster", Side(meth, mesh, f"{ts:.3g}"),
-                                           Side(fr, mesh, f"{ts_ref:.3g}"), ts / ts_ref - 1.0, "ratio - 1"))
+                # the seeds both models have finished (a partial study compares what it has)
+                both = [(a, b) for a in row["runs"] for b in ref["runs"] if a["seed"] == b["seed"]
+                        and a.get("finished", True) and b.get("finished", True)]
+            if row is not ref and both:
+                pm = f"{row['nx']} x {row['ny']} graded box (P1), seeds {', '.join(str(a['seed']) for a, _ in both)}"
+                na, nb = [a["n_nucleated"] for a, _ in both], [b["n_nucleated"] for _, b in both]
+                rows.append(Comparison(f"mean nucleated count, Delta = {res['delta']:g}",
+                                       Side(meth, pm, f"{np.mean(na):.2f} ({', '.join(map(str, na))})"),
+                                       Side(fr, pm, f"{np.mean(nb):.2f} ({', '.join(map(str, nb))})"),
+                                       float(np.mean(na) / np.mean(nb)) - 1.0, "ratio - 1"))
+                ts = [(a["t_single"], b["t_single"]) for a, b in both if a["t_single"] is not None and b["t_single"] is not None]
+                if ts:
+                    ta, tb = float(np.median([x for x, _ in ts])), float(np.median([y for _, y in ts]))
+                    rows.append(Comparison("median time to a single cluster", Side(meth, pm, f"{ta:.3g}"),
+                                           Side(fr, pm, f"{tb:.3g}"), ta / tb - 1.0, "ratio - 1"))
                 # linear theory: the first stage lasts ~ ln(amplification)/sigma_max, so the times to the first
                 # dense cluster should scale as the inverse rates (the nonlinear part of the stage aside)
-                td, td_ref = _median([r["t_dense"] for r in row["runs"]]), _median([r["t_dense"] for r in ref["runs"]])
-                if td is not None and td_ref:
+                td = [(a["t_dense"], b["t_dense"]) for a, b in both if a["t_dense"] and b["t_dense"]]
+                if td:
+                    ratio = float(np.median([x / y for x, y in td]))
                     lin = ref["sigma_max"] / row["sigma_max"]
                     rows.append(Comparison("slow-down of the first stage: t_dense / t_dense(friction)",
-                                           Side(meth + " over friction runs", mesh, f"{td / td_ref:.3g}"),
+                                           Side(meth + " over friction runs", pm, f"{ratio:.3g}"),
                                            Side("linear theory sigma_max(friction)/sigma_max(tau), 1D FE dispersion",
                                                 f"1D P1 FE, {c['cells']} cells", f"{lin:.3g}"),
-                                           (td / td_ref) / lin - 1.0, "ratio - 1",
+                                           ratio / lin - 1.0, "ratio - 1",
                                            "different methods: nonlinear 2D runs against the 1D linear rates"))
-                yc = _mean([abs(r["Yc_final"]) for r in row["runs"] if r.get("finished", True) and r["n_clusters_final"] == 1])
-                if yc is not None and yc_ref:
-                    rows.append(Comparison("final single cluster, mean abs Yc", Side(meth, mesh, f"{yc:.6f}"),
-                                           Side(fr, mesh, f"{yc_ref:.6f}"), yc / yc_ref - 1.0, "rel. diff"))
+                yc = [(abs(a["Yc_final"]), abs(b["Yc_final"])) for a, b in both
+                      if a["n_clusters_final"] == 1 and b["n_clusters_final"] == 1]
+                if yc:
+                    ya, yb = float(np.mean([x for x, _ in yc])), float(np.mean([y for _, y in yc]))
+                    rows.append(Comparison("final single cluster, mean abs Yc", Side(meth, pm, f"{ya:.6f}"),
+                                           Side(fr, pm, f"{yb:.6f}"), ya / yb - 1.0, "rel. diff"))
             if n is not None:
                 rows.append(Comparison(f"mean nucleated count vs the paper's Delta/Delta_c",
                                        Side(meth, mesh, f"{n:.2f}"),
@@ -196,6 +232,42 @@ def comparisons(res: dict) -> List:
                                             f"{PAPER_T_LAST / PAPER_T_FIRST:.3g} (7000/650, snapshots E/A)"),
                                        ratio / (PAPER_T_LAST / PAPER_T_FIRST) - 1.0, "ratio - 1",
                                        "the paper's time unit is not defined in its text: ratios only"))
+    return rows
+
+
+def mesh_check(res: dict) -> List:
+    """Rows: each run of a ``refine`` case against the same model and seed on the main case's mesh."""
+    from fegran.reproduce.report import Comparison, Side
+
+    rows = []
+    cs = res.get("cases") or {}
+    for c in cs.values():
+        main = cs.get(c.get("refines") or "")
+        if not main:
+            continue
+        for row in c["rows"]:
+            twin = next((r for r in main["rows"] if r["model"] == row["model"] and r.get("tau") == row.get("tau")), None)
+            for r in row["runs"] if twin else []:
+                q = next((x for x in twin["runs"] if x["seed"] == r["seed"]), None)
+                if q is None or not (r.get("finished", True) and q.get("finished", True)):
+                    continue
+                m_a = f"{c['nx']} x {row['ny']} graded box (P1)"
+                m_b = f"{main['nx']} x {twin['ny']} graded box (P1)"
+                what = f"{row['label']}, seed {r['seed']}"
+                note = "mesh check: the same model and seed on two meshes"
+                if r["n_nucleated"] is not None and q["n_nucleated"]:
+                    rows.append(Comparison(f"nucleated count, {what}", Side("time run", m_a, str(r["n_nucleated"])),
+                                           Side("time run", m_b, str(q["n_nucleated"])),
+                                           r["n_nucleated"] / q["n_nucleated"] - 1.0, "ratio - 1", note))
+                if r["t_single"] is not None and q["t_single"] is not None:
+                    rows.append(Comparison(f"time to a single cluster, {what}", Side("time run", m_a, f"{r['t_single']:.3g}"),
+                                           Side("time run", m_b, f"{q['t_single']:.3g}"),
+                                           r["t_single"] / q["t_single"] - 1.0, "ratio - 1", note))
+                if r["n_clusters_final"] == 1 and q["n_clusters_final"] == 1:
+                    rows.append(Comparison(f"final abs Yc, {what}", Side("time run", m_a, f"{abs(r['Yc_final']):.5f}"),
+                                           Side("time run", m_b, f"{abs(q['Yc_final']):.5f}"),
+                                           abs(r["Yc_final"]) / abs(q["Yc_final"]) - 1.0, "rel. diff",
+                                           note + " (the O(h^2) of the steady state)"))
     return rows
 
 
@@ -235,11 +307,11 @@ def report_lines(res: Optional[dict]) -> List[str]:
         walls = [r["wall_time"] for row in c["rows"] for r in row["runs"] if r.get("wall_time") is not None]
         lines += ["", f"Measured wall time of these {len(walls)} runs (serial, each on its own): {sum(walls):.0f} s in all "
                   "(the stage's own seconds, with the dispersion relations, are in the durations table).", ""]
-    rows = comparisons(res)
+    rows = comparisons(res) + mesh_check(res)
     if rows:
         lines += comparison_table(rows) + [""]
     return lines
 
 
-__all__ = ["stage_inertial", "report_lines", "comparisons", "INERTIAL_SETTINGS", "INERTIAL_KEYS", "study", "cases",
+__all__ = ["stage_inertial", "report_lines", "comparisons", "mesh_check", "folder", "INERTIAL_SETTINGS", "INERTIAL_KEYS", "study", "cases",
            "models"]
