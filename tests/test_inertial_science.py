@@ -111,3 +111,29 @@ def test_mesh_check_rows(tiny_stage):
     assert rows["nucleated count, friction (tau -> 0), seed 0"].agreement == 0.0
     yc = rows["final abs Yc, friction (tau -> 0), seed 0"]
     assert not yc.same_mesh and abs(yc.agreement) < 0.1
+
+
+def test_study_keeps_going_past_a_failed_run(tmp_path, monkeypatch):
+    """``SelectionStudy.run(keep_going=True)``: a run whose Newton fails is reported from its last checkpoint
+    (``failed``, ``finished: False``, its time and steps) and the other seeds still run; without it the
+    error propagates."""
+    from fegran.base.errors import ConvergenceError
+    from fegran.evolve.runner import Runner as R
+    from fegran.evolve.selection import SelectionStudy
+
+    real = R.run
+
+    def failing(self, *a, **kw):
+        if self.cfg.seed == 0:                      # 30 steps (a checkpoint at 25), then a Newton failure
+            real(self, *a, **{**kw, "max_steps": 30})
+            raise ConvergenceError(f"Newton failed at t = {self.t:.6g} (test)")
+        return real(self, *a, **kw)
+
+    monkeypatch.setattr(R, "run", failing)
+    st = SelectionStudy(L=L, f=0.03, deltas=[2.0], seeds=[0, 1], crs=CRS, nx=4, t_end=200.0)
+    with pytest.raises(ConvergenceError):
+        st.run(tmp_path / "a")
+    res = st.run(tmp_path / "b", keep_going=True)
+    bad, good = res["runs"]
+    assert "Newton failed" in bad["failed"] and not bad["finished"] and bad["steps"] == 25
+    assert good.get("failed") is None and good["t_final"] == pytest.approx(200.0)

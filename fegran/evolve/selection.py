@@ -63,7 +63,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 from mpi4py import MPI
 
-from fegran.base.errors import ParameterError, require_positive
+from fegran.base.errors import ConvergenceError, ParameterError, require_positive
 from fegran.base.jsonutil import dumps, write_text_atomic
 from fegran.constitutive.relations import CRSet, get_crs
 from fegran.evolve.config import EvolveConfig, PathLike
@@ -254,16 +254,49 @@ class SelectionStudy:
                  delta, seed, rec["n_nucleated"], rec["t_single"], rec["corner"], rec["wall_time"])
         return rec
 
+    def unfinished(self, delta: float, seed: int, out: PathLike) -> Optional[dict]:
+        """A run under way (or failed), from its last checkpoint: ``finished: False``, final state unknown;
+        ``n_nucleated`` is the maximum so far, given only once ``z_min < Z_DENSE`` was reached.  ``None``
+        without a checkpoint of this study's parameters."""
+        ck = self.run_dir(Path(out), delta, seed) / "checkpoint" / "state.json"
+        if not ck.exists():
+            return None
+        st = json.loads(ck.read_text())
+        if st["config"] != self._want(delta, seed)["config"]:
+            return None
+        series = {k: [r[k] for r in st["series"]] for k in ("t", "n_clusters", "z_min", "Yc")}
+        stats = run_statistics(series)
+        if stats["t_dense"] is None:     # still in the first stage: its count is not known yet
+            stats["n_nucleated"] = stats["t_nucleated"] = None
+        return {"delta": float(delta), "seed": int(seed), "nx": self.nx, "ny": st["config"]["ny"], **stats,
+                "t_single": None, "corner": None, "Yc_final": series["Yc"][-1],
+                "z_min_final": series["z_min"][-1], "steady": False, "steps": st["step"],
+                "wall_time": st.get("wall_time"), "finished": False}
+
     # -- the study -------------------------------------------------------------
-    def run(self, out: PathLike, comm: MPI.Comm = MPI.COMM_WORLD, progress: bool = False) -> dict:
-        """All runs (dealt out over the ranks of ``comm``, each serial) and the statistics per Delta."""
+    def run(self, out: PathLike, comm: MPI.Comm = MPI.COMM_WORLD, progress: bool = False,
+            keep_going: bool = False) -> dict:
+        """All runs (dealt out over the ranks of ``comm``, each serial) and the statistics per Delta.
+
+        ``keep_going``: a run whose Newton fails (:class:`ConvergenceError`) does not stop the study; it is
+        reported as :meth:`unfinished` from its last checkpoint, with ``failed`` (the error's message).
+        """
         self.validate()
         self.check_cache(out)
         jobs = [(float(d), int(s)) for d in self.deltas for s in self.seeds]
         mine = [j for i, j in enumerate(jobs) if i % comm.size == comm.rank]
         recs = {}
         for d, s in mine:
-            recs[(d, s)] = self.run_one(d, s, out, comm=MPI.COMM_SELF, progress=progress)
+            try:
+                recs[(d, s)] = self.run_one(d, s, out, comm=MPI.COMM_SELF, progress=progress)
+            except ConvergenceError as e:
+                if not keep_going:
+                    raise
+                log.warning("selection: Delta = %g seed %d failed: %s", d, s, e)
+                rec = self.unfinished(d, s, out)
+                if rec is None:               # failed before its first checkpoint: nothing to report
+                    raise
+                recs[(d, s)] = {**rec, "failed": str(e)}
         allrecs = {}
         for part in comm.allgather(recs):
             allrecs.update(part)
@@ -287,17 +320,9 @@ def collect(study: "SelectionStudy", out: PathLike) -> dict:
             if summ.exists() and study._status(json.loads(summ.read_text()), d, s, out) == "same":
                 runs.append({**_with_statistics(json.loads(summ.read_text()), rd), "finished": True})
             elif ck.exists():
-                st = json.loads(ck.read_text())
-                if st["config"] != study._want(d, s)["config"]:
-                    continue
-                series = {k: [r[k] for r in st["series"]] for k in ("t", "n_clusters", "z_min", "Yc")}
-                stats = run_statistics(series)
-                if stats["t_dense"] is None:     # still in the first stage: its count is not known yet
-                    stats["n_nucleated"] = stats["t_nucleated"] = None
-                runs.append({"delta": float(d), "seed": int(s), "nx": study.nx, "ny": st["config"]["ny"], **stats,
-                             "t_single": None, "corner": None, "Yc_final": series["Yc"][-1],
-                             "z_min_final": series["z_min"][-1], "steady": False, "steps": st["step"],
-                             "wall_time": st.get("wall_time"), "finished": False})
+                rec = study.unfinished(d, s, out)
+                if rec is not None:
+                    runs.append(rec)
     per = [summarise([r for r in runs if r["delta"] == float(d)]) for d in study.deltas
            if any(r["delta"] == float(d) for r in runs)]
     return {"L": study.L, "f": study.f, "crs": study.crs.name, "nx": study.nx, "D": study.D, "noise": study.noise,

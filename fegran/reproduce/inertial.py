@@ -121,7 +121,8 @@ def results(settings: dict, out, compute: bool = True) -> dict:
             st = study(settings, case, m)
             t0 = time.perf_counter()
             where = out / "inertial" / folder(case, m)
-            got = st.run(where) if compute else collect(st, where)
+            # a run whose Newton fails is reported from its last checkpoint, with the failure
+            got = st.run(where, keep_going=True) if compute else collect(st, where)
             if not got["runs"]:
                 continue
             if dc is None:
@@ -160,6 +161,8 @@ def _g(x, spec=".3g") -> str:
 
 
 def _final(r: dict) -> str:
+    if r.get("failed"):
+        return f"**Newton failed** at t = {r['t_final']:.4g} ({r['n_clusters_final']} cl., z_min {r['z_min_final']:.4f})"
     if not r.get("finished", True):
         return f"unfinished at t = {r['t_final']:.3g}"
     if r["n_clusters_final"] == 1 and r.get("corner"):
