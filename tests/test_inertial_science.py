@@ -137,3 +137,21 @@ def test_study_keeps_going_past_a_failed_run(tmp_path, monkeypatch):
     bad, good = res["runs"]
     assert "Newton failed" in bad["failed"] and not bad["finished"] and bad["steps"] == 25
     assert good.get("failed") is None and good["t_final"] == pytest.approx(200.0)
+
+
+def test_collapsed_steps_end_the_run(tmp_path, monkeypatch):
+    """A run whose accepted steps have collapsed (dt < STALL_RATIO t for STALL_STEPS steps) ends with a
+    ConvergenceError and a checkpoint of its last accepted state, instead of crawling on (the inertial
+    model in jammed clusters crawled at dt ~ 5e-7, t ~ 3e4).  Provoked with a huge ratio: the start-up
+    steps of any run have dt ~ t/5."""
+    from fegran.base.errors import ConvergenceError
+    from fegran.evolve.control import StepControl
+
+    monkeypatch.setattr(StepControl, "STALL_RATIO", 10.0)
+    monkeypatch.setattr(StepControl, "STALL_STEPS", 5)
+    cfg = EvolveConfig(L=L, f=0.03, delta=1.0, nx=4, crs=CRS)
+    runner = Runner(Evolution(cfg), out=tmp_path, progress=False, vtk=False)
+    with pytest.raises(ConvergenceError, match="step size collapsed"):
+        runner.run(t_end=100.0)
+    assert runner.step_no == 5
+    assert json.loads((tmp_path / "checkpoint" / "state.json").read_text())["step"] == 5

@@ -11,6 +11,8 @@ from typing import List, Optional
 import numpy as np
 from mpi4py import MPI
 
+from fegran.base.errors import ConvergenceError
+
 
 
 
@@ -42,6 +44,9 @@ class StepControl:
     DT_FACTOR_NEWTON_FAILED = 0.25
     #: a step that took this many Newton iterations or more does not grow dt
     NEWTON_ITS_COSTLY = 7
+    #: stall: dt below STALL_RATIO * t for STALL_STEPS consecutive accepted steps ends the run (ConvergenceError)
+    STALL_RATIO = 1e-8
+    STALL_STEPS = 50
 
     @property
     def order(self) -> int:
@@ -92,6 +97,19 @@ class StepControl:
                                                self.DT_SAFETY * err ** (-1.0 / (self.order + 1))))
             return True
         return False
+
+    def _check_stall(self, dt: float) -> None:
+        """Raise :class:`ConvergenceError` when the accepted steps have collapsed: ``dt < STALL_RATIO t``
+        for ``STALL_STEPS`` consecutive steps (a run that would crawl on for ever at dt ~ 1e-7 while
+        accepting every step; seen with the inertial model in jammed clusters).  The last accepted state
+        is checkpointed first."""
+        n = getattr(self, "_stalled", 0)
+        self._stalled = n + 1 if (self.t > 0.0 and dt < self.STALL_RATIO * self.t) else 0
+        if self._stalled >= self.STALL_STEPS:
+            self.checkpoint()
+            path = str(self.out / "checkpoint") if self.out is not None else None
+            raise ConvergenceError(f"step size collapsed at t = {self.t:.6g}: dt = {dt:.3g} < {self.STALL_RATIO:g} t "
+                                   f"for {self.STALL_STEPS} accepted steps ({self.rejected} rejected in all)", path=path)
 
     def _shrink_after_newton_failure(self, dt: float) -> None:
         self.dt = max(self.cfg.dt_min, self.DT_FACTOR_NEWTON_FAILED * dt)

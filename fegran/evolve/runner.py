@@ -138,6 +138,7 @@ class Runner(StepControl, SteadyTest, Checkpoints, Output):
                 dg = self._record(dt, res.newton_its, rate)
                 if cfg.adaptive:
                     self._next_dt(dt, err, res.newton_its, t_cap)
+                    self._check_stall(dt)
                 bar.update(self.t, dt=dt, Yc=dg["Yc"], clusters=dg["n_clusters"], zmin=dg["z_min"])
                 self._output_cadence(dg)
                 if until_steady and self._steady_reached(rate, steady_tol, steady_steps):
