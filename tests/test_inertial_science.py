@@ -137,6 +137,11 @@ def test_study_keeps_going_past_a_failed_run(tmp_path, monkeypatch):
     bad, good = res["runs"]
     assert "Newton failed" in bad["failed"] and not bad["finished"] and bad["steps"] == 25
     assert good.get("failed") is None and good["t_final"] == pytest.approx(200.0)
+    # what the folder holds says so too (collect, running nothing): the failure is kept beside its checkpoint
+    from fegran.evolve.selection import collect
+
+    held = collect(st, tmp_path / "b")["runs"]
+    assert "Newton failed" in held[0]["failed"] and held[1]["finished"]
 
 
 def test_collapsed_steps_end_the_run(tmp_path, monkeypatch):

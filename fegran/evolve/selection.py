@@ -75,6 +75,8 @@ Z_DENSE = 1.01
 
 #: the file in each run directory that holds the run's statistics (written when the run is finished)
 SUMMARY = "selection.json"
+#: the file in a run directory whose last attempt failed (ConvergenceError): its message, time and step
+FAILED = "failed.json"
 
 
 def clusters_of_mode(m: int) -> Tuple[int, int]:
@@ -240,8 +242,15 @@ class SelectionStudy:
             evo = Evolution(cfg, comm)
             runner = Runner(evo, out=d, checkpoint_every=25, snapshot_every=0, progress=progress, vtk=False)
             t0 = time.perf_counter()
-            res = runner.run(t_end=self.t_end, until_steady=True, steady_tol=self.steady_tol,
-                             resume=(d / "checkpoint" / "state.json").exists())
+            try:
+                res = runner.run(t_end=self.t_end, until_steady=True, steady_tol=self.steady_tol,
+                                 resume=(d / "checkpoint" / "state.json").exists())
+            except ConvergenceError as e:
+                if comm.rank == 0:          # the failure, beside the checkpoint it left (read by unfinished)
+                    write_text_atomic(d / FAILED, dumps({"error": str(e), "t": runner.t, "step": runner.step_no}))
+                raise
+            if comm.rank == 0:
+                (d / FAILED).unlink(missing_ok=True)
         diag = evo.diagnostics()
         rec = {**want, "delta": float(delta), "seed": int(seed), "nx": cfg.nx, "ny": cfg.ny,
                "Yc_final": res.Yc_final, "z_min_final": res.z_min_final, "cluster_y": diag.get("cluster_y", []),
@@ -268,10 +277,14 @@ class SelectionStudy:
         stats = run_statistics(series)
         if stats["t_dense"] is None:     # still in the first stage: its count is not known yet
             stats["n_nucleated"] = stats["t_nucleated"] = None
-        return {"delta": float(delta), "seed": int(seed), "nx": self.nx, "ny": st["config"]["ny"], **stats,
-                "t_single": None, "corner": None, "Yc_final": series["Yc"][-1],
-                "z_min_final": series["z_min"][-1], "steady": False, "steps": st["step"],
-                "wall_time": st.get("wall_time"), "finished": False}
+        rec = {"delta": float(delta), "seed": int(seed), "nx": self.nx, "ny": st["config"]["ny"], **stats,
+               "t_single": None, "corner": None, "Yc_final": series["Yc"][-1],
+               "z_min_final": series["z_min"][-1], "steady": False, "steps": st["step"],
+               "wall_time": st.get("wall_time"), "finished": False}
+        failed = self.run_dir(Path(out), delta, seed) / FAILED
+        if failed.exists():
+            rec["failed"] = json.loads(failed.read_text())["error"]
+        return rec
 
     # -- the study -------------------------------------------------------------
     def run(self, out: PathLike, comm: MPI.Comm = MPI.COMM_WORLD, progress: bool = False,
@@ -279,7 +292,8 @@ class SelectionStudy:
         """All runs (dealt out over the ranks of ``comm``, each serial) and the statistics per Delta.
 
         ``keep_going``: a run whose Newton fails (:class:`ConvergenceError`) does not stop the study; it is
-        reported as :meth:`unfinished` from its last checkpoint, with ``failed`` (the error's message).
+        reported as :meth:`unfinished` from its last checkpoint, with ``failed`` (the error's message, also
+        kept in the run's ``failed.json`` until a later attempt succeeds; a later call tries it again).
         """
         self.validate()
         self.check_cache(out)
