@@ -186,9 +186,11 @@ def comparisons(res: dict) -> List:
             mesh = f"{row['nx']} x {row['ny']} graded box (P1), {len(row['runs'])} seeds"
             if row is not ref:
                 fr = f"time runs, friction model ({c['label']})"
-                # the seeds both models have finished (a partial study compares what it has)
-                both = [(a, b) for a in row["runs"] for b in ref["runs"] if a["seed"] == b["seed"]
-                        and a.get("finished", True) and b.get("finished", True)]
+                # the first stage is known once a run has a dense cluster (also for a run that failed or
+                # is under way later); the end only for runs both models finished
+                pairs = [(a, b) for a in row["runs"] for b in ref["runs"] if a["seed"] == b["seed"]]
+                both = [(a, b) for a, b in pairs if a["n_nucleated"] is not None and b["n_nucleated"] is not None]
+                done = [(a, b) for a, b in pairs if a.get("finished", True) and b.get("finished", True)]
             if row is not ref and both:
                 pm = f"{row['nx']} x {row['ny']} graded box (P1), seeds {', '.join(str(a['seed']) for a, _ in both)}"
                 na, nb = [a["n_nucleated"] for a, _ in both], [b["n_nucleated"] for _, b in both]
@@ -196,7 +198,7 @@ def comparisons(res: dict) -> List:
                                        Side(meth, pm, f"{np.mean(na):.2f} ({', '.join(map(str, na))})"),
                                        Side(fr, pm, f"{np.mean(nb):.2f} ({', '.join(map(str, nb))})"),
                                        float(np.mean(na) / np.mean(nb)) - 1.0, "ratio - 1"))
-                ts = [(a["t_single"], b["t_single"]) for a, b in both if a["t_single"] is not None and b["t_single"] is not None]
+                ts = [(a["t_single"], b["t_single"]) for a, b in done if a["t_single"] is not None and b["t_single"] is not None]
                 if ts:
                     ta, tb = float(np.median([x for x, _ in ts])), float(np.median([y for _, y in ts]))
                     rows.append(Comparison("median time to a single cluster", Side(meth, pm, f"{ta:.3g}"),
@@ -213,7 +215,7 @@ def comparisons(res: dict) -> List:
                                                 f"1D P1 FE, {c['cells']} cells", f"{lin:.3g}"),
                                            ratio / lin - 1.0, "ratio - 1",
                                            "different methods: nonlinear 2D runs against the 1D linear rates"))
-                yc = [(abs(a["Yc_final"]), abs(b["Yc_final"])) for a, b in both
+                yc = [(abs(a["Yc_final"]), abs(b["Yc_final"])) for a, b in done
                       if a["n_clusters_final"] == 1 and b["n_clusters_final"] == 1]
                 if yc:
                     ya, yb = float(np.mean([x for x, _ in yc])), float(np.mean([y for _, y in yc]))
@@ -284,7 +286,10 @@ def report_lines(res: Optional[dict]) -> List[str]:
              "The same seeds on the same mesh with the friction model (the limit tau -> 0 at fixed D = 1) and the "
              "inertial model (momentum eps (dj/dt + div(j v)) = -D grad(p + q) - j, eps = tau in units of the "
              "heat-diffusion time t_0; docs/evolve.md). Each run goes from the strip plus 1 % noise until steady "
-             f"(t <= {res['t_end']:g}). Nucleated, at dense and single as in the cluster-selection section "
+             f"(t <= {res['t_end']:g}" + ("; this cap ends the runs in the coarsening stage: they show the first stage "
+                                         "(counts, t_dense), not the time to one cluster or the final state"
+                                         if res["t_end"] < 1e5 else "") + "). A run whose Newton fails (or whose steps "
+             "collapse) is shown as failed, with its first stage. Nucleated, at dense and single as in the cluster-selection section "
              "(fegran.evolve.selection.run_statistics). sigma_max, k_max: the maximum of the model's dispersion "
              "relation (1D FE); the fastest admissible mode m pi/Delta and its clusters beside. The paper's Fig. 4 "
              "times (650 to 7000) are in a unit its text does not define: they are not converted, only the ratio "
