@@ -40,9 +40,10 @@ INERTIAL_SETTINGS: Dict[str, Dict[str, object]] = {
     "quick": {"inertial": {"delta": 5.0, "nx": 6, "seeds": 2, "taus": [1.0, 100.0, 1000.0], "t_end": 3e4,
                            "jr": False, "disp_cells": 200}},
     # full: the comparison on the 8 x 40 mesh (an inertial run costs ~10x a friction one per step: the LU of the
-    # mixed system with the DG0 flux has 7x the factor entries), and a mesh check on 12 x 60 for one seed
+    # mixed system with the DG0 flux has 7x the factor entries), JR with more seeds (its runs take ~40 s, the
+    # Grossman ones up to 7 min), and a mesh check on 12 x 60 for one seed
     "full": {"inertial": {"delta": 5.0, "nx": 8, "seeds": 2, "taus": [1.0, 100.0, 1000.0], "t_end": 3e6,
-                          "jr": True, "disp_cells": 200, "refine": {"nx": 12, "seeds": 1, "taus": [1000.0]}}},
+                          "jr": True, "jr_seeds": 4, "disp_cells": 200, "refine": {"nx": 12, "seeds": 1, "taus": [1000.0]}}},
 }
 INERTIAL_KEYS = ["inertial"]
 
@@ -58,7 +59,8 @@ def cases(settings: dict) -> List[dict]:
     base = {"nx": int(s["nx"]), "seeds": int(s["seeds"]), "taus": [float(t) for t in s["taus"]]}
     out = [{"key": "grossman", "crs": "grossman", "f": F_GROSSMAN, "label": f"Grossman CRs, f = {F_GROSSMAN:g}", **base}]
     if s.get("jr"):
-        out.append({"key": "jr", "crs": "jr", "f": F_PAPER, "label": f"JR CRs, paper's f = {F_PAPER:g}", **base})
+        out.append({"key": "jr", "crs": "jr", "f": F_PAPER, "label": f"JR CRs, paper's f = {F_PAPER:g}",
+                    **{**base, "seeds": int(s.get("jr_seeds", base["seeds"]))}})
     ref = s.get("refine")
     if ref:
         out.append({"key": "grossman_refine", "crs": "grossman", "f": F_GROSSMAN, "refines": "grossman",
