@@ -164,7 +164,8 @@ def _g(x, spec=".3g") -> str:
 
 def _final(r: dict) -> str:
     if r.get("failed"):
-        return f"**Newton failed** at t = {r['t_final']:.4g} ({r['n_clusters_final']} cl., z_min {r['z_min_final']:.4f})"
+        what = "steps collapsed" if "collapsed" in r["failed"] else "Newton failed"
+        return f"**{what}** at t = {r['t_final']:.4g} ({r['n_clusters_final']} cl., z_min {r['z_min_final']:.4f})"
     if not r.get("finished", True):
         return f"unfinished at t = {r['t_final']:.3g}"
     if r["n_clusters_final"] == 1 and r.get("corner"):
