@@ -63,7 +63,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 from mpi4py import MPI
 
-from fegran.base.errors import ParameterError, require_positive
+from fegran.base.errors import ConvergenceError, ParameterError, require_positive
 from fegran.base.jsonutil import dumps, write_text_atomic
 from fegran.constitutive.relations import CRSet, get_crs
 from fegran.evolve.config import EvolveConfig, PathLike
@@ -75,6 +75,8 @@ Z_DENSE = 1.01
 
 #: the file in each run directory that holds the run's statistics (written when the run is finished)
 SUMMARY = "selection.json"
+#: the file in a run directory whose last attempt failed (ConvergenceError): its message, time and step
+FAILED = "failed.json"
 
 
 def clusters_of_mode(m: int) -> Tuple[int, int]:
@@ -153,6 +155,11 @@ class SelectionStudy:
     t_end: float = 1e6
     dt_max: float = 1000.0
     steady_tol: float = 1e-9
+    #: the time-dependent model and its parameters, passed on to every run's EvolveConfig
+    #: ("friction", or "inertial" with the friction time ``tau`` and the advection's ``upwind`` share)
+    model: str = "friction"
+    tau: float = 1000.0
+    upwind: float = 1.0
 
     def validate(self) -> "SelectionStudy":
         if not len(self.deltas):
@@ -170,7 +177,13 @@ class SelectionStudy:
 
     def config(self, delta: float, seed: int) -> EvolveConfig:
         return EvolveConfig(L=self.L, f=self.f, delta=float(delta), crs=self.crs, nx=int(self.nx), D=self.D,
-                            noise=self.noise, seed=int(seed), dt_max=self.dt_max)
+                            noise=self.noise, seed=int(seed), dt_max=self.dt_max, model=self.model, tau=self.tau,
+                            upwind=self.upwind)
+
+    def model_key(self) -> dict:
+        """The model and, for the inertial one, its ``tau`` and ``upwind`` (in the study's result)."""
+        return {"model": self.model} if self.model == "friction" else \
+            {"model": self.model, "tau": self.tau, "upwind": self.upwind}
 
     def key(self) -> dict:
         """What a cached run must match (everything that defines its result)."""
@@ -229,8 +242,15 @@ class SelectionStudy:
             evo = Evolution(cfg, comm)
             runner = Runner(evo, out=d, checkpoint_every=25, snapshot_every=0, progress=progress, vtk=False)
             t0 = time.perf_counter()
-            res = runner.run(t_end=self.t_end, until_steady=True, steady_tol=self.steady_tol,
-                             resume=(d / "checkpoint" / "state.json").exists())
+            try:
+                res = runner.run(t_end=self.t_end, until_steady=True, steady_tol=self.steady_tol,
+                                 resume=(d / "checkpoint" / "state.json").exists())
+            except ConvergenceError as e:
+                if comm.rank == 0:          # the failure, beside the checkpoint it left (read by unfinished)
+                    write_text_atomic(d / FAILED, dumps({"error": str(e), "t": runner.t, "step": runner.step_no}))
+                raise
+            if comm.rank == 0:
+                (d / FAILED).unlink(missing_ok=True)
         diag = evo.diagnostics()
         rec = {**want, "delta": float(delta), "seed": int(seed), "nx": cfg.nx, "ny": cfg.ny,
                "Yc_final": res.Yc_final, "z_min_final": res.z_min_final, "cluster_y": diag.get("cluster_y", []),
@@ -243,22 +263,60 @@ class SelectionStudy:
                  delta, seed, rec["n_nucleated"], rec["t_single"], rec["corner"], rec["wall_time"])
         return rec
 
+    def unfinished(self, delta: float, seed: int, out: PathLike) -> Optional[dict]:
+        """A run under way (or failed), from its last checkpoint: ``finished: False``, final state unknown;
+        ``n_nucleated`` is the maximum so far, given only once ``z_min < Z_DENSE`` was reached.  ``None``
+        without a checkpoint of this study's parameters."""
+        ck = self.run_dir(Path(out), delta, seed) / "checkpoint" / "state.json"
+        if not ck.exists():
+            return None
+        st = json.loads(ck.read_text())
+        if st["config"] != self._want(delta, seed)["config"]:
+            return None
+        series = {k: [r[k] for r in st["series"]] for k in ("t", "n_clusters", "z_min", "Yc")}
+        stats = run_statistics(series)
+        if stats["t_dense"] is None:     # still in the first stage: its count is not known yet
+            stats["n_nucleated"] = stats["t_nucleated"] = None
+        rec = {"delta": float(delta), "seed": int(seed), "nx": self.nx, "ny": st["config"]["ny"], **stats,
+               "t_single": None, "corner": None, "Yc_final": series["Yc"][-1],
+               "z_min_final": series["z_min"][-1], "steady": False, "steps": st["step"],
+               "wall_time": st.get("wall_time"), "finished": False}
+        failed = self.run_dir(Path(out), delta, seed) / FAILED
+        if failed.exists():
+            rec["failed"] = json.loads(failed.read_text())["error"]
+        return rec
+
     # -- the study -------------------------------------------------------------
-    def run(self, out: PathLike, comm: MPI.Comm = MPI.COMM_WORLD, progress: bool = False) -> dict:
-        """All runs (dealt out over the ranks of ``comm``, each serial) and the statistics per Delta."""
+    def run(self, out: PathLike, comm: MPI.Comm = MPI.COMM_WORLD, progress: bool = False,
+            keep_going: bool = False) -> dict:
+        """All runs (dealt out over the ranks of ``comm``, each serial) and the statistics per Delta.
+
+        ``keep_going``: a run whose Newton fails (:class:`ConvergenceError`) does not stop the study; it is
+        reported as :meth:`unfinished` from its last checkpoint, with ``failed`` (the error's message, also
+        kept in the run's ``failed.json`` until a later attempt succeeds; a later call tries it again).
+        """
         self.validate()
         self.check_cache(out)
         jobs = [(float(d), int(s)) for d in self.deltas for s in self.seeds]
         mine = [j for i, j in enumerate(jobs) if i % comm.size == comm.rank]
         recs = {}
         for d, s in mine:
-            recs[(d, s)] = self.run_one(d, s, out, comm=MPI.COMM_SELF, progress=progress)
+            try:
+                recs[(d, s)] = self.run_one(d, s, out, comm=MPI.COMM_SELF, progress=progress)
+            except ConvergenceError as e:
+                if not keep_going:
+                    raise
+                log.warning("selection: Delta = %g seed %d failed: %s", d, s, e)
+                rec = self.unfinished(d, s, out)
+                if rec is None:               # failed before its first checkpoint: nothing to report
+                    raise
+                recs[(d, s)] = {**rec, "failed": str(e)}
         allrecs = {}
         for part in comm.allgather(recs):
             allrecs.update(part)
         runs = [allrecs[j] for j in jobs]
         return {"L": self.L, "f": self.f, "crs": self.crs.name, "nx": self.nx, "D": self.D, "noise": self.noise,
-                "t_end": self.t_end, "dt_max": self.dt_max, "runs": runs,
+                "t_end": self.t_end, "dt_max": self.dt_max, **self.model_key(), "runs": runs,
                 "per_delta": [summarise([r for r in runs if r["delta"] == float(d)]) for d in self.deltas]}
 
 
@@ -276,21 +334,13 @@ def collect(study: "SelectionStudy", out: PathLike) -> dict:
             if summ.exists() and study._status(json.loads(summ.read_text()), d, s, out) == "same":
                 runs.append({**_with_statistics(json.loads(summ.read_text()), rd), "finished": True})
             elif ck.exists():
-                st = json.loads(ck.read_text())
-                if st["config"] != study._want(d, s)["config"]:
-                    continue
-                series = {k: [r[k] for r in st["series"]] for k in ("t", "n_clusters", "z_min", "Yc")}
-                stats = run_statistics(series)
-                if stats["t_dense"] is None:     # still in the first stage: its count is not known yet
-                    stats["n_nucleated"] = stats["t_nucleated"] = None
-                runs.append({"delta": float(d), "seed": int(s), "nx": study.nx, "ny": st["config"]["ny"], **stats,
-                             "t_single": None, "corner": None, "Yc_final": series["Yc"][-1],
-                             "z_min_final": series["z_min"][-1], "steady": False, "steps": st["step"],
-                             "wall_time": st.get("wall_time"), "finished": False})
+                rec = study.unfinished(d, s, out)
+                if rec is not None:
+                    runs.append(rec)
     per = [summarise([r for r in runs if r["delta"] == float(d)]) for d in study.deltas
            if any(r["delta"] == float(d) for r in runs)]
     return {"L": study.L, "f": study.f, "crs": study.crs.name, "nx": study.nx, "D": study.D, "noise": study.noise,
-            "t_end": study.t_end, "dt_max": study.dt_max, "runs": runs, "per_delta": per,
+            "t_end": study.t_end, "dt_max": study.dt_max, **study.model_key(), "runs": runs, "per_delta": per,
             "complete": len(runs) == len(study.deltas) * len(study.seeds) and all(r["finished"] for r in runs)}
 
 
@@ -310,15 +360,19 @@ def summarise(runs: List[dict]) -> dict:
             "finished": [r.get("finished", True) for r in runs]}
 
 
-def predictions(study: SelectionStudy, delta_c: float, cells: Optional[int] = None) -> List[dict]:
+def predictions(study: SelectionStudy, delta_c: float, cells: Optional[int] = None, disp=None) -> List[dict]:
     """Per Delta: the fastest admissible mode ``m pi/Delta`` of the dispersion relation
-    (:class:`fegran.evolve.dispersion.Dispersion` at the study's ``L, f, crs, D``; ``cells`` of its 1D
+    (:class:`fegran.evolve.dispersion.Dispersion` at the study's ``L, f, crs, D`` and model; ``cells`` of its 1D
     mesh, default the class's), the count it predicts (:func:`clusters_of_mode`, both signs), the
-    runner-up mode (how close the competition is) and the paper's ``Delta/Delta_c``."""
+    runner-up mode (how close the competition is) and the paper's ``Delta/Delta_c``.  ``disp``: a
+    Dispersion of the study's point already built (it is then used as it is)."""
     from fegran.evolve.dispersion import Dispersion
 
-    kw = {} if cells is None else {"cells": int(cells)}
-    disp = Dispersion(study.L, study.f, study.crs, D=study.D, **kw)
+    if disp is None:
+        kw = {} if cells is None else {"cells": int(cells)}
+        if study.model != "friction":
+            kw.update(model=study.model, tau=study.tau)
+        disp = Dispersion(study.L, study.f, study.crs, D=study.D, **kw)
     out = []
     for d in study.deltas:
         rows = sorted(disp.modes(float(d))["modes"], key=lambda r: -r["sigma"])
