@@ -17,11 +17,12 @@ from fegran.evolve.output import (SERIES_KEYS, EvolveResult)
 from fegran.evolve.checkpoint import (SCHEMA, validate_checkpoint)
 from fegran.evolve.runner import (Runner, evolve)
 from fegran.evolve.forms import (FrictionForms, InertialForms, with_grad)
-from fegran.evolve.dispersion import (Dispersion, friction_model, inertial_model)
+from fegran.evolve.dispersion import (Dispersion, friction_model, inertial_model, sigma_reduced_mobility, tau_scan)
 from fegran.evolve.growth import (fit_growth_rate, mode_growth)
 from fegran.evolve.selection import (SelectionStudy, clusters_of_mode, collect, predictions, run_statistics)
 
 __all__ = ["EvolveConfig", "MODELS", "Evolution", "StepResult", "noise_field", "snes_reason_name", "SNES_RAISED", "SERIES_KEYS",
            "EvolveResult", "SCHEMA", "validate_checkpoint", "Runner", "evolve",
-           "FrictionForms", "InertialForms", "with_grad", "Dispersion", "friction_model", "inertial_model", "fit_growth_rate", "mode_growth",
+           "FrictionForms", "InertialForms", "with_grad", "Dispersion", "friction_model", "inertial_model",
+           "sigma_reduced_mobility", "tau_scan", "fit_growth_rate", "mode_growth",
            "SelectionStudy", "clusters_of_mode", "collect", "predictions", "run_statistics"]

@@ -72,6 +72,7 @@ from fegran.base.errors import ConvergenceError, ParameterError, require_positiv
 from fegran.base.mesh import driving_wall_tags, graded_interval
 from fegran.constitutive.relations import CRSet, get_crs
 from fegran.strip.shooting import StripState, check_f, shoot
+from fegran.evolve.config import MODELS
 from fegran.evolve.forms import FrictionForms, InertialForms
 
 log = logging.getLogger("fegran.evolve")
@@ -96,8 +97,9 @@ def inertial_model(mesh, crs: CRSet, L: float, D: float, strip: StripState, tau:
                          eps=dolfinx.fem.Constant(mesh, PETSc.ScalarType(tau)))
 
 
-#: the models by name (``EvolveConfig.model``)
-MODELS = {"friction": friction_model, "inertial": inertial_model}
+#: the forms factory of each model name of :data:`fegran.evolve.config.MODELS`
+MODEL_FORMS = {"friction": friction_model, "inertial": inertial_model}
+assert tuple(MODEL_FORMS) == MODELS
 
 
 def _g0(c):
@@ -139,9 +141,9 @@ class Dispersion:
         self.strip = shoot(L, f, crs)
         self.mesh = graded_interval(cells, beta, comm=MPI.COMM_SELF)
         if isinstance(model, str):
-            if model not in MODELS:
+            if model not in MODEL_FORMS:
                 raise ParameterError("model", model, f"one of {', '.join(MODELS)}")
-            model = MODELS[model]
+            model = MODEL_FORMS[model]
         self.model = model(self.mesh, crs, L, D, self.strip, **model_options)
         n = self.model.n_fields
         elements = getattr(self.model, "elements", None)
@@ -525,4 +527,4 @@ def tau_scan(L: float, f: float, taus, delta: Optional[float] = None, crs: Optio
             "crs": (crs or get_crs()).name, "friction": fr, "rows": [row("inertial", t, m_max) for t in taus]}
 
 
-__all__ = ["Dispersion", "friction_model", "inertial_model", "MODELS", "sigma_reduced_mobility", "tau_scan"]
+__all__ = ["Dispersion", "friction_model", "inertial_model", "MODEL_FORMS", "sigma_reduced_mobility", "tau_scan"]
