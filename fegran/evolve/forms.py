@@ -134,9 +134,10 @@ class InertialForms(FrictionForms):
     continuity ``d(nt)/dt + div j = 0`` and the same energy equation, in which
     the friction model's ``-D grad(p + q)`` is replaced by ``j`` wherever it stands
     for the mass flux.  ``eps -> 0`` gives ``j = -D grad(p + q)``: the friction
-    model.  ``j`` is piecewise constant (DG0): the gradient of a P1 field is, so
-    the friction limit of the continuity row is the friction model's row
-    exactly, and a steady state (``j = 0``) has ``grad(p + q) = 0`` as there.
+    model.  ``j`` is piecewise constant (DG0), the gradient of a P1 field is, and the
+    force is the gradient of the nodal ``P`` below, so a steady state (``j = 0``) has
+    ``grad P = 0`` exactly; the friction limit agrees with the friction model's rows
+    to O(h^2) (its flux is the pointwise ``p grad(log p) + grad q``).
     The walls are impermeable weakly, as in the friction model: no boundary
     term in the continuity row.  Fields ``u = (nt, pi, q, P, j)``; tests ``(phi, w, r, r_P, s)``;
     ``j`` is passed as ``(value, None)``.

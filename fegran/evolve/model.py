@@ -4,7 +4,7 @@ The paper checks its steady theory with time-dependent simulations (its Figs.
 2-4) in which shear viscosity is replaced by a small friction force
 ``-n v/tau``.  This module solves those equations (``EvolveConfig(model="inertial")``:
 density, mass flux ``j = nt v`` in DG0 and temperature, momentum
-``eps (dj/dt + div(j v)) = -D grad(p + q) - j`` with ``eps = tau/t_0``,
+``eps (dj/dt + div(j v)) = -D grad P - j`` (``P = p + q``, a nodal field) with ``eps = tau/t_0``,
 :class:`fegran.evolve.forms.InertialForms`, ``docs/evolve.md`` section 9) and their
 friction-dominated limit ``eps -> 0`` at fixed ``D`` (``model="friction"``, the default;
 docs/model.md, "Time-dependent model"), which the summary below derives; the full

@@ -287,7 +287,7 @@ def report_lines(res: Optional[dict]) -> List[str]:
         return []
     lines = ["", f"## Inertia: Fig. 4's run (Delta = {res['delta']:g}) with the inertial model at several tau", "",
              "The same seeds on the same mesh with the friction model (the limit tau -> 0 at fixed D = 1) and the "
-             "inertial model (momentum eps (dj/dt + div(j v)) = -D grad(p + q) - j, eps = tau in units of the "
+             "inertial model (momentum eps (dj/dt + div(j v)) = -D grad P - j with P = p + q nodal, eps = tau in units of the "
              "heat-diffusion time t_0; docs/evolve.md). Each run goes from the strip plus 1 % noise until steady "
              f"(t <= {res['t_end']:g}" + ("; this cap ends the runs in the coarsening stage: they show the first stage "
                                          "(counts, t_dense), not the time to one cluster or the final state"
