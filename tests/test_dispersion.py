@@ -19,6 +19,8 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
+from conftest import mpirun_env
+
 from fegran.evolve.dispersion import Dispersion
 
 L = 12500.0
@@ -166,20 +168,9 @@ def _evolve_mode_argv(out):
             "--json", "--out", str(out)]
 
 
-def _mpi_env():
-    import os
-
-    keep = ("OMPI_ALLOW_RUN_AS_ROOT", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "OMPI_MCA_rmaps_base_oversubscribe",
-            "OMPI_MCA_btl_tcp_if_include")
-    # this process has initialised MPI (singleton): its OMPI_*/PMIX_* variables would confuse mpirun
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMIX_")) or k in keep}
-    env["OMP_NUM_THREADS"] = "1"
-    return env
-
-
 def _run_mode_cli(fegran_cmd, out, pre=()):
     p = subprocess.run(list(pre) + fegran_cmd + _evolve_mode_argv(out), capture_output=True, text=True, timeout=600,
-                       env=_mpi_env())
+                       env=mpirun_env())
     assert p.returncode == 0, p.stderr[-2000:]
     return json.loads(p.stdout)["mode"]
 

@@ -7,11 +7,12 @@ theoretical orders, a resumed run with an unbroken one, the cluster counter
 with profiles whose clusters are known.
 """
 import json
-import os
 import subprocess
 
 import numpy as np
 import pytest
+
+from conftest import serial_and_two_ranks
 
 from fegran.constitutive.relations import get_crs
 from fegran.base.clusters import column_density, count_clusters
@@ -206,17 +207,7 @@ def test_mpi_two_ranks_match_serial(tmp_path, fegran_cmd):
         pytest.skip("no mpirun")
     argv = ["evolve", "--f", "0.03", "--delta", "1.2", "--nx", "8", "--t-end", "2000", "--json", "--no-progress",
             "--snapshot-every", "20"]
-    # this process has initialised MPI (singleton): its OMPI_*/PMIX_* variables would confuse mpirun
-    keep = ("OMPI_ALLOW_RUN_AS_ROOT", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "OMPI_MCA_rmaps_base_oversubscribe")
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMIX_")) or k in keep}
-    env["OMP_NUM_THREADS"] = "1"
-    out = {}
-    for n in (1, 2):
-        pre = ["mpirun", "-n", "2"] if n == 2 else []
-        p = subprocess.run(pre + fegran_cmd + argv + ["--out", str(tmp_path / f"r{n}")], capture_output=True,
-                           text=True, timeout=600, env=env)
-        assert p.returncode == 0, p.stderr[-2000:]
-        out[n] = json.loads(p.stdout)
+    out = serial_and_two_ranks(fegran_cmd, argv, tmp_path)
     assert out[2]["steps"] == out[1]["steps"]
     assert out[2]["Yc_final"] == pytest.approx(out[1]["Yc_final"], rel=1e-8, abs=1e-12)
     assert out[2]["z_min_final"] == pytest.approx(out[1]["z_min_final"], rel=1e-10)

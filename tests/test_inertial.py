@@ -9,12 +9,13 @@ against an unbroken run, theta = 1/2 and 1, mass, and the steady state at rest.
 """
 import json
 import math
-import os
 import shutil
 import subprocess
 
 import numpy as np
 import pytest
+
+from conftest import serial_and_two_ranks
 import ufl
 import dolfinx.fem
 from mpi4py import MPI
@@ -300,17 +301,7 @@ def test_inertial_mpi_two_ranks_match_serial(tmp_path, fegran_cmd):
         pytest.skip("no mpirun")
     argv = ["evolve", "--f", "0.03", "--delta", "1.2", "--nx", "6", "--t-end", "1000", "--json", "--no-progress",
             "--snapshot-every", "20", "--model", "inertial", "--tau", "100", "--noise", "0.05", "--no-vtk"]
-    keep = ("OMPI_ALLOW_RUN_AS_ROOT", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "OMPI_MCA_rmaps_base_oversubscribe",
-            "OMPI_MCA_btl_tcp_if_include")
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMIX_")) or k in keep}
-    env["OMP_NUM_THREADS"] = "1"
-    out = {}
-    for n in (1, 2):
-        pre = ["mpirun", "-n", "2"] if n == 2 else []
-        p = subprocess.run(pre + fegran_cmd + argv + ["--out", str(tmp_path / f"r{n}")], capture_output=True,
-                           text=True, timeout=600, env=env)
-        assert p.returncode == 0, p.stderr[-2000:]
-        out[n] = json.loads(p.stdout)
+    out = serial_and_two_ranks(fegran_cmd, argv, tmp_path)
     assert out[1]["model"] == out[2]["model"] == "inertial"
     assert out[2]["steps"] == out[1]["steps"] > 10
     assert abs(out[1]["Yc_final"]) > 1e-4                      # the noise moved the cluster: Yc is not round-off

@@ -16,6 +16,8 @@ import subprocess
 import numpy as np
 import pytest
 
+from conftest import mpirun_env
+
 from fegran.base.clusters import count_clusters
 from fegran.base.errors import ParameterError
 from fegran.constitutive.relations import get_crs
@@ -118,13 +120,6 @@ def test_cli_bad_input_writes_nothing(tmp_path, fegran_cmd):
         assert "error" in p.stderr and not out.exists()
 
 
-def _mpi_env():
-    keep = ("OMPI_ALLOW_RUN_AS_ROOT", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "OMPI_MCA_rmaps_base_oversubscribe")
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMIX_")) or k in keep}
-    env["OMP_NUM_THREADS"] = "1"
-    return env
-
-
 @pytest.mark.mpi
 def test_cli_two_ranks_match_serial(tmp_path, fegran_cmd):
     """The runs dealt out over 2 ranks give the serial records (and the JSON/PNG of the CLI)."""
@@ -135,7 +130,7 @@ def test_cli_two_ranks_match_serial(tmp_path, fegran_cmd):
     for n in (1, 2):
         pre = ["mpirun", "-n", "2"] if n == 2 else []
         p = subprocess.run(pre + fegran_cmd + argv + ["--out", str(tmp_path / f"r{n}")], capture_output=True,
-                           text=True, timeout=600, env=_mpi_env())
+                           text=True, timeout=600, env=mpirun_env())
         assert p.returncode == 0, p.stderr[-2000:]
         res[n] = json.loads(p.stdout)
     for a, b in zip(res[1]["runs"], res[2]["runs"]):

@@ -22,7 +22,6 @@ serial computation of the same state.
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import subprocess
 import sys
@@ -31,6 +30,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from conftest import mpirun_env
 from mpi4py import MPI
 from scipy.spatial import cKDTree
 
@@ -211,10 +212,8 @@ def test_two_ranks_pvtu_and_series(tmp_path):
     (tmp_path / "state.vtu").write_text("a file of an earlier serial run")
     script = tmp_path / "run.py"
     script.write_text(MPI_SCRIPT.format(tests=str(Path(__file__).resolve().parent)))
-    keep = ("OMPI_ALLOW_RUN_AS_ROOT", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "OMPI_MCA_rmaps_base_oversubscribe")
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMIX_")) or k in keep}
     p = subprocess.run(["mpirun", "-n", "2", sys.executable, str(script), str(tmp_path)], capture_output=True,
-                       text=True, timeout=300, env=env)
+                       text=True, timeout=300, env=mpirun_env())
     assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
     info = json.loads((tmp_path / "ranks.json").read_text())
     assert info["ranks"] == 2 and info["times"] == TIMES
