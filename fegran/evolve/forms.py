@@ -86,7 +86,9 @@ class FrictionForms:
         chi = q / (p + q)
         loss = (p ** 1.5 - chi * self.p_floor ** 1.5) * Q
         return dict(nt=nt, p=p, z=zv, t=t, F=F, Q=Q, H=H, t_z=t_z, grad_p=grad_p, grad_z=grad_z,
-                    T=p * t, E=p * t / zv, q=q, grad_ptot=grad_p + g_q, loss=loss)
+                    T=p * t, E=p * t / zv, q=q, grad_ptot=grad_p + g_q, loss=loss,
+                    # the heat flux K T^(1/2) grad T in the unknowns (p, z)
+                    heat_flux=ufl.sqrt(p) * (F * t / t_z) * grad_p + p ** 1.5 * F * grad_z)
 
     def storage(self, u: Sequence[Field], tests: Sequence[Field]):
         """``S(u) . chi = nt phi + E w`` (integrate with the vertex rule)."""
@@ -106,14 +108,13 @@ class FrictionForms:
         (_, g_phi), (w, g_w) = tests[:2]
         D, L = self.D, self.L
         p, z = c["p"], c["z"]
-        J = ufl.sqrt(p) * (c["F"] * c["t"] / c["t_z"]) * c["grad_p"] + p ** 1.5 * c["F"] * c["grad_z"]
         gpt = c["grad_ptot"]          # v = -D grad(p + q)/nt
         Gn = D * ufl.inner(gpt, g_phi) * dx
         # the source terms (pressure work v.grad p and the loss) are lumped (vertex rule):
         # each node's energy balance then sees its own p, not that of a neighbour -- at the
         # edge of a jammed core p drops by 1e3 across one cell, and a quadrature-point
         # p^{3/2} or grad-p work from the gas side would swamp the core node's tiny E
-        GE = ufl.inner(D * (c["T"] + z * p) * gpt + J, g_w) * dx \
+        GE = ufl.inner(D * (c["T"] + z * p) * gpt + c["heat_flux"], g_w) * dx \
             + (D * z * ufl.inner(gpt, c["grad_p"]) + L * c["loss"]) * w * dxL - self.wall_flux(c, w, ds)
         return Gn + GE
 
@@ -192,10 +193,9 @@ class InertialForms(FrictionForms):
         grad_P = u[self.P_FIELD][1]
         L = self.L
         p, z = c["p"], c["z"]
-        J = ufl.sqrt(p) * (c["F"] * c["t"] / c["t_z"]) * c["grad_p"] + p ** 1.5 * c["F"] * c["grad_z"]
         Gn = -ufl.inner(j, g_phi) * dx
         # (E + p) v = (T + z p) j and v.grad p = z j.grad p; the source terms lumped as in the friction model
-        GE = ufl.inner(-(c["T"] + z * p) * j + J, g_w) * dx \
+        GE = ufl.inner(-(c["T"] + z * p) * j + c["heat_flux"], g_w) * dx \
             + (-z * ufl.inner(j, c["grad_p"]) + L * c["loss"]) * w * dxL - self.wall_flux(c, w, ds)
         Gj = ufl.inner(self.D * grad_P + j, s) * dx
         return Gn + GE + Gj
