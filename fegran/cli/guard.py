@@ -33,7 +33,8 @@ import traceback
 from pathlib import Path
 from typing import Callable, Optional
 
-from fegran.base.errors import ConvergenceError, Interrupted, ParameterError
+from fegran.base.errors import (DELTA_RANGE, ConvergenceError, Interrupted, ParameterError,  # noqa: F401
+                                require_delta, require_finite)
 
 log = logging.getLogger("fegran")
 
@@ -331,19 +332,6 @@ def check_memory(kind: str, nx: int, ny: int, degree: int = 1, insist: bool = Fa
     return need
 
 
-def require_finite(name: str, value: float, lo: float = -math.inf, hi: float = math.inf,
-                   allowed: Optional[str] = None) -> float:
-    """``value`` finite and in ``[lo, hi]``, else ParameterError."""
-    v = float(value)
-    if not (math.isfinite(v) and lo <= v <= hi):
-        raise ParameterError(name, value, allowed or f"finite, in [{lo:g}, {hi:g}]")
-    return v
-
-
-#: the aspect ratios fegran accepts: outside, the box degenerates (zero-height cells, a meaningless multiplier)
-DELTA_RANGE = (1e-3, 1e3)
-
-
 def check_box_mesh(args) -> None:
     """``--nx``, ``--ny`` (cells, >= 2) and ``--beta`` (grading, in [0, 10]) of the 2D commands."""
     for name in ("nx", "ny"):
@@ -351,11 +339,6 @@ def check_box_mesh(args) -> None:
             raise ParameterError(name, getattr(args, name), "an integer >= 2")
     if not (math.isfinite(args.beta) and 0 <= args.beta <= 10):
         raise ParameterError("beta", args.beta, "in [0, 10]")
-
-
-def require_delta(name: str, value: float) -> float:
-    lo, hi = DELTA_RANGE
-    return require_finite(name, value, lo, hi, f"in [{lo:g}, {hi:g}] (the aspect ratio L_y/L_x)")
 
 
 # --------------------------------------------------------------------------- PETSc options
