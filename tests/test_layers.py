@@ -22,6 +22,7 @@ LAYERS = [
     ["evolve"],                    # time stepping
     ["figures"],                   # pictures of the results
     ["reproduce"],                 # the reproduction report
+    ["api"],                       # the study in the paper's units (import fegran)
     ["cli"],                       # the fegran command
     ["__main__"],                  # python -m fegran
 ]

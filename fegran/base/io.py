@@ -155,6 +155,19 @@ def write_state(path: PathLike, problem, t: float = 0.0, functions: Optional[lis
     return path
 
 
+def write_xdmf_functions(path: PathLike, mesh, functions, t: float = 0.0) -> Path:
+    """Write functions on ``mesh`` (as it is: no mapping to the physical box) to ``path`` (.xdmf + .h5),
+    staged like :func:`write_state`.  Collective."""
+    path = Path(path)
+    comm = mesh.comm
+    with _staged_xdmf(path, comm) as tmp:
+        with dolfinx.io.XDMFFile(comm, str(tmp), "w") as xdmf:
+            xdmf.write_mesh(mesh)
+            for u in functions:
+                xdmf_write_function(xdmf, u, t)
+    return path
+
+
 def read_fields(path: PathLike) -> Tuple[np.ndarray, np.ndarray, Dict[str, np.ndarray]]:
     """Read a file of :func:`write_state` with meshio: ``(points, triangles, {name: values})``.
 

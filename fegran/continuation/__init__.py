@@ -22,3 +22,7 @@ __all__ = ["State", "BranchPoint", "Branch", "Pitchfork", "ContinuationResult", 
            "SymmetryEquation", "DeltaContinuation", "continue_in_delta", "LateralPitchfork", "PitchforkFinder",
            "locate_pitchforks", "lateral_amplitude", "lateral_amplitude_scalar", "Diagram", "bifurcation_diagram",
            "DeflationOperator", "DeflatedSolver", "FoundState", "StatesResult", "StateSearch", "find_states"]
+
+from fegran import _step_package  # noqa: E402
+
+_step_package(__name__)      # calling the package runs the step fegran.api.continuation

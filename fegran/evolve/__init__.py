@@ -26,3 +26,7 @@ __all__ = ["EvolveConfig", "MODELS", "Evolution", "StepResult", "noise_field", "
            "FrictionForms", "InertialForms", "with_grad", "Dispersion", "friction_model", "inertial_model",
            "sigma_reduced_mobility", "tau_scan", "fit_growth_rate", "mode_growth",
            "SelectionStudy", "clusters_of_mode", "collect", "predictions", "run_statistics"]
+
+from fegran import _step_package  # noqa: E402
+
+_step_package(__name__)      # calling the package runs the step fegran.api.evolve

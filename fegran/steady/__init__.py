@@ -12,3 +12,7 @@ __all__ = ["SteadyProblem", "Parameter", "diff_form", "critical_mode_shape", "PR
            "MULTIPLIERS", "SteadySolver", "SolveResult", "BorderedAMG", "BorderScalar",
            "BorderedSystem", "attach_border_pc", "amplitude_scalar", "multiplier_scalar",
            "LinearStability", "Spectrum", "strip_lateral_sigma"]
+
+from fegran import _step_package  # noqa: E402
+
+_step_package(__name__)      # calling the package runs the step fegran.api.steady

@@ -14,3 +14,7 @@ __all__ = ["StripState", "shoot", "check_f", "f_max", "FEStripState", "solve_str
            "errors_against", "FourierGalerkin", "chebyshev_eigen", "fit_bifurcation", "METHODS",
            "StabilityResult", "MarginalCurve", "solve_stability", "sigma_min",
            "instability_interval", "marginal_curve", "delta_c_crossings", "robin_beta"]
+
+from fegran import _step_package  # noqa: E402
+
+_step_package(__name__)      # calling the package runs the step fegran.api.strip

@@ -4,3 +4,7 @@ from fegran.wnl.coefficients import (WNLResult, wnl_coefficients, WNLCurve, B_cu
 
 __all__ = ["WNLResult", "wnl_coefficients", "WNLCurve", "B_curve", "GalerkinCheck",
            "galerkin_check", "sign_change_points", "require_interval"]
+
+from fegran import _step_package  # noqa: E402
+
+_step_package(__name__)      # calling the package runs the step fegran.api.wnl
