@@ -1,5 +1,9 @@
 """The ``fegran`` command.  Each topic registers its subcommands from its own module.
 
+Each command parses its arguments, runs the guards of :mod:`fegran.cli.guard` (output locations,
+memory, PETSc options, the lock on ``--out``), calls its step of :mod:`fegran.api` and prints the
+result's ``as_dict()``: the command and the API give the same numbers.
+
 Contract for every subcommand: ``--crs grossman|jr`` and ``--a``; ``--json`` prints
 exactly one JSON object on stdout (rank 0 only under MPI), logs go to stderr;
 bad parameters exit with code 2 and a message naming the parameter and its
@@ -15,8 +19,6 @@ from typing import Callable, List, Optional
 
 from fegran.base.jsonutil import dumps, jsonable
 
-_clean = jsonable   # the name the topic modules use
-
 # Topic modules; each defines ``register(subparsers)``.
 _TOPICS = ["fegran.cli.strip", "fegran.cli.steady", "fegran.cli.continue_", "fegran.cli.wnl", "fegran.cli.evolve",
            "fegran.cli.mesh", "fegran.cli.dispersion", "fegran.cli.states", "fegran.cli.phase",
@@ -25,7 +27,7 @@ _TOPICS = ["fegran.cli.strip", "fegran.cli.steady", "fegran.cli.continue_", "feg
 
 log = logging.getLogger("fegran")
 
-__all__ = ["main", "build_parser", "configure_logging", "add_common", "crs_and_L", "emit"]
+__all__ = ["main", "build_parser", "configure_logging", "add_common", "parameters", "emit"]
 
 
 def add_common(p: argparse.ArgumentParser, L: bool = True, f: bool = True) -> None:
@@ -41,21 +43,20 @@ def add_common(p: argparse.ArgumentParser, L: bool = True, f: bool = True) -> No
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging on stderr")
 
 
-def crs_and_L(args):
-    """The CR set of ``--crs/--a`` and its scaled coefficient for the paper's ``--L``."""
-    from fegran.constitutive.relations import A_GROSSMAN, get_crs
-    from fegran.base.errors import ParameterError, require_positive
+def parameters(args, f: bool = True, delta: Optional[str] = None):
+    """The :class:`fegran.api.Parameters` of ``--L/--f/--crs/--a`` (and the aspect ratio ``args.<delta>``).
 
-    a = A_GROSSMAN if args.a is None else args.a
-    if args.crs != "grossman" and args.a is not None:
-        raise ParameterError("a", args.a, "unset with --crs jr (a is the Grossman free-volume constant)")
-    if not (0.0 <= a < 1.0):
-        raise ParameterError("a", a, "in [0, 1)")
-    crs = get_crs(args.crs, a)
-    L = require_positive("L", getattr(args, "L", 12500.0))
-    if L > 1e18:        # above it f_max(L) < 1e-8, the smallest f accepted: no admissible f (and f_max is slow)
-        raise ParameterError("L", L, "in (0, 1e18] (above it no area fraction f is admissible)")
-    return crs, crs.convert_L(L)
+    Validated at construction: a bad value raises ParameterError (exit 2) before anything else; the
+    aspect ratio is named by its flag (``delta-start`` for ``fegran continue``).
+    """
+    from fegran.api import Parameters
+    from fegran.base.errors import require_delta, require_positive
+
+    p = Parameters(L=getattr(args, "L", 12500.0), f=args.f if f else None, crs=args.crs, a=args.a)
+    if delta is None or getattr(args, delta) is None:
+        return p
+    name = delta.replace("_", "-")
+    return p.replace(delta=require_delta(name, require_positive(name, getattr(args, delta))))
 
 
 def _rank() -> int:

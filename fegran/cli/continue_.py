@@ -23,23 +23,13 @@ per rank under MPI; ``--no-vtk``: none).
 window), ``delta_c_1d`` (``pi/k_c`` of the 1D stability problem) and
 ``branch``, a list of points with ``delta, Yc, z_min, stable, lam,
 close_packed_area, branch, sign, ...``.  Exit code 3 if a branch stopped
-because Newton failed down to the smallest step.
+because Newton failed down to the smallest step.  The step is :func:`fegran.api.continuation`.
 """
 from __future__ import annotations
 
 import argparse
-import time
-from pathlib import Path
 
-from fegran.cli import add_common, crs_and_L, emit
-
-_BRANCHES = {"both": (+1, -1), "plus": (+1,), "minus": (-1,), "none": ()}
-
-#: branch-table columns (CSV): the BranchPoint fields that are numbers or short strings
-CSV_COLUMNS = ["branch", "sign", "delta", "Yc", "lam", "z_min", "z_max", "close_packed_area", "close_packed_dofs",
-               "mass_error", "stable", "n_unstable", "sigma_min", "clusters", "y_peak", "s", "dDelta_ds",
-               "fold", "snes_iterations", "mode"]
-
+from fegran.cli import add_common, emit, parameters
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("continue", help="continuation in Delta through the pitchfork (both mirror branches)",
@@ -51,7 +41,7 @@ def register(subparsers) -> None:
     p.add_argument("--ny", type=int, default=16, help="cells along the box (y)")
     p.add_argument("--degree", type=int, choices=[1, 2], default=1, help="Lagrange degree of z")
     p.add_argument("--beta", type=float, default=3.0, help="mesh grading toward x = 0 (0 = uniform)")
-    p.add_argument("--branches", choices=sorted(_BRANCHES), default="both",
+    p.add_argument("--branches", choices=["both", "minus", "none", "plus"], default="both",
                    help="broken branches to trace from the pitchfork (default both: +Yc and -Yc)")
     p.add_argument("--ds", type=float, default=0.05, help="first arclength step (relative state change)")
     p.add_argument("--ds-max", type=float, default=0.5, help="largest arclength step")
@@ -73,130 +63,27 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def _validate(args):
-    """Every input check before anything is built or written (ParameterError: exit code 2)."""
-    from fegran.base.errors import ParameterError, require_positive
-    from fegran.cli.guard import check_box_mesh, check_memory, check_out_dir, check_petsc_options, require_delta
-    from fegran.strip.shooting import check_f
+def run(args) -> int:
+    from fegran.api import continuation
+    from fegran.cli.guard import (check_box_mesh, check_memory, check_out_dir, check_petsc_options, lock_out,
+                                  remove_previous)
 
-    crs, L = crs_and_L(args)
-    check_f(L, args.f, crs)
-    a = require_positive("delta-start", args.delta_start)
-    b = require_positive("delta-stop", args.delta_stop)
-    require_delta("delta-start", a)
-    require_delta("delta-stop", b)
-    if not b > a:
-        raise ParameterError("delta-stop", b, f"> delta-start = {a:g}")
+    p = parameters(args, delta="delta_start")
     check_box_mesh(args)
-    for name in ("ds", "ds_max", "max_delta_step", "yc_first"):
-        require_positive(name.replace("_", "-"), getattr(args, name))
-    if args.ds > args.ds_max:
-        raise ParameterError("ds", args.ds, f"<= ds-max = {args.ds_max:g}")
-    if not 0 < args.yc_first < 0.5:
-        raise ParameterError("yc-first", args.yc_first, "in (0, 0.5) (|Yc| <= 1/2 for any density)")
-    if args.max_steps < 1:
-        raise ParameterError("max-steps", args.max_steps, ">= 1")
-    if args.max_steps > 100000:
-        raise ParameterError("max-steps", args.max_steps, "<= 100000")
     check_memory("continue", args.nx, args.ny, args.degree, insist=args.no_memory_check)
     check_out_dir("out", args.out)
     check_petsc_options(args.petsc_options)
-    return crs, L
 
-
-def _row(p: dict) -> dict:
-    r = {k: p.get(k) for k in CSV_COLUMNS if k in p}
-    r["sigma_min"] = p["sigma"][0] if p.get("sigma") else None
-    return r
-
-
-def _write_csv(path: Path, rows, comm) -> None:
-    import csv
-
-    from fegran.base.io import atomic_path
-    from fegran.base.jsonutil import jsonable
-
-    with atomic_path(path, comm) as tmp:
-        if comm.rank == 0:
-            with open(tmp, "w", newline="") as fh:
-                w = csv.DictWriter(fh, fieldnames=CSV_COLUMNS)
-                w.writeheader()
-                for r in rows:
-                    w.writerow({k: ("" if v is None else v) for k, v in jsonable(r).items()})
-
-
-def run(args) -> int:
-    crs, L = _validate(args)
-    from mpi4py import MPI
-
-    from fegran.continuation.driver import DeltaContinuation
-    from fegran.base.io import remove_vtk, state_functions, write_json, write_state, write_vtk
-    from fegran.steady.problem import SteadyProblem
-    from fegran.strip.stability import solve_stability
-
-    comm = MPI.COMM_WORLD
-    from fegran.cli.guard import lock_out, remove_previous
-
-    t0 = time.perf_counter()
-    lock_out(args.out)                                 # a second run on this --out is refused
-    remove_previous(args.out, ["branch.csv", "branch.json", "branch.png", "end_plus.xdmf", "end_plus.h5",
-                               "end_minus.xdmf", "end_minus.h5"])   # nothing of an earlier run stays beside
-    one_d = solve_stability(L, args.f, crs)            # the independent 1D reference, pi/k_c
-    problem = SteadyProblem(L, args.f, args.delta_start, crs=crs, nx=args.nx, ny=args.ny, degree=args.degree,
-                            beta=args.beta)
-    driver = DeltaContinuation(problem, preset=args.solver, ds=args.ds, ds_max=args.ds_max,
-                               max_delta_step=args.max_delta_step, max_steps=args.max_steps,
-                               stability=None if args.stability == "none" else args.stability,
-                               yc_first=args.yc_first)
-    res = driver.run(args.delta_start, args.delta_stop, branches=_BRANCHES[args.branches])
-    points = [p.as_dict() for p in res.all_points()]
-    dc = one_d.delta_c
-    out = {
-        "L": L, "L_paper": args.L, "f": args.f, "crs": crs.name, "nx": args.nx, "ny": args.ny,
-        "degree": args.degree, "ndofs": problem.ndofs, "ranks": comm.size,
-        "delta_start": args.delta_start, "delta_stop": args.delta_stop,
-        "delta_bif": res.delta_bif, "delta_c_1d": dc,
-        "delta_bif_rel_error": (None if (res.delta_bif is None or dc is None) else res.delta_bif / dc - 1.0),
-        "sigma_min_1d": one_d.sigma_min,
-        "pitchfork": None if res.pitchfork is None else res.pitchfork.as_dict(),
-        "branches": [{k: v for k, v in b.as_dict().items() if k != "points"} | {"n_points": len(b.points)}
-                     for b in [res.strip] + res.branches],
-        "branch": points,
-    }
-    failed = any(b.status == "step-size underflow" for b in [res.strip] + res.branches)
-    if args.out is not None:
-        d = Path(args.out)
-        files = {"csv": str(d / "branch.csv"), "json": str(d / "branch.json"), "png": str(d / "branch.png")}
-        _write_csv(d / "branch.csv", [_row(p) for p in points], comm)
-        vtk = {}
-        for b in res.branches:
-            if b.end_state is not None:
-                driver.set_state(b.end_state)
-                name = "end_plus" if b.sign > 0 else "end_minus"
-                fields = state_functions(problem)        # one state for both files
-                files[name] = str(write_state(d / f"{name}.xdmf", problem, functions=fields))
-                if args.vtk:
-                    vtk[name] = files[name + "_vtk"] = str(write_vtk(d / name, problem, functions=fields))
-        for name in ("end_plus", "end_minus"):
-            if name not in vtk:
-                remove_vtk(d / name, comm)                  # no VTK file of an earlier run beside this one
-        out["vtk"] = vtk if args.vtk else None
-        if comm.rank == 0:
-            from fegran.figures.branch import branch_png
-
-            coef = None
-            if args.wnl and dc is not None:
-                from fegran.wnl.coefficients import wnl_coefficients
-
-                coef = wnl_coefficients(L, args.f, crs).yc_coefficient
-            title = f"L = {args.L:g} ({crs.name}), f = {args.f:g}, P{args.degree} {args.nx}x{args.ny}"
-            branch_png(res, d / "branch.png", delta_c_1d=dc, wnl_coefficient=coef, title=title)
-        out["files"] = files
-    out["seconds"] = time.perf_counter() - t0
-    if args.out is not None:
-        write_json(Path(args.out) / "branch.json", out, comm=comm)
-    emit(args, out, human=_human)
-    return 3 if failed else 0
+    def before_writing():
+        lock_out(args.out)                                 # a second run on this --out is refused
+        return remove_previous(args.out, ["branch.csv", "branch.json", "branch.png", "end_plus.xdmf", "end_plus.h5",
+                                          "end_minus.xdmf", "end_minus.h5"])   # nothing of an earlier run stays
+    r = continuation(p, args.delta_stop, nx=args.nx, ny=args.ny, degree=args.degree, beta=args.beta,
+                     branches=args.branches, ds=args.ds, ds_max=args.ds_max, max_delta_step=args.max_delta_step,
+                     max_steps=args.max_steps, yc_first=args.yc_first, stability=args.stability, wnl=args.wnl,
+                     solver=args.solver, out=args.out, vtk=args.vtk, before_writing=before_writing)
+    emit(args, r.as_dict(), human=_human)
+    return 3 if r.failed else 0
 
 
 def _human(r: dict) -> str:

@@ -12,58 +12,28 @@ rate per step), ``density.xdmf`` (snapshots of n/n_c and T), ``density.pvd``
 (the same snapshots as a VTK time series, pieces in ``vtk/``), PNGs of the
 snapshots, ``clusters.png`` (cluster count, Yc, z_min against t),
 ``checkpoint/`` and ``result.json``.  ``--resume`` continues the run found in
-``--out``.  Parameters are validated before anything is written (exit 2).
+``--out``.  Parameters are validated before anything is written (exit 2).  The step is
+:func:`fegran.api.evolve`.
 """
 from __future__ import annotations
 
 import argparse
-import math
-from pathlib import Path
 
-from fegran.cli import add_common, crs_and_L, emit
+from fegran.cli import add_common, emit, parameters
 
 
-def _config(args):
-    """The validated :class:`fegran.evolve.config.EvolveConfig` of the arguments (raises ParameterError)."""
-    from fegran.base.errors import ParameterError, require_positive
-    from fegran.cli.guard import require_delta, require_finite
-    from fegran.evolve import EvolveConfig
+def cmd_evolve(args) -> int:
+    from fegran.api import evolve
+    from fegran.api.runs import RUN_FILES, evolve_config
+    from fegran.base.errors import ConvergenceError, ParameterError
+    from fegran.cli.guard import check_memory, check_out_dir, lock_out, remove_previous
 
-    crs, L = crs_and_L(args)
-    delta = require_delta("delta", require_positive("delta", args.delta))
-    # beyond these the run does not end in practice (dt is driven to dt_min): refused, not a silent hang
-    require_finite("D", require_positive("D", args.D), 0.0, 1e6, "in (0, 1e6] (friction mobility)")
-    require_finite("rtol", args.rtol, 1e-8, 1.0, "in [1e-8, 1] (local-error tolerance)")
-    if args.model == "inertial":
-        require_finite("tau", args.tau, 1e-6, 1e8, "in [1e-6, 1e8] (friction time, units of t_0)")
-        require_finite("upwind", args.upwind, 0.0, 1.0, "in [0, 1] (1: upwind momentum flux, 0: central)")
-    for name in ("nx", "ny"):
-        v = getattr(args, name)
-        if v is not None and v < 2:
-            raise ParameterError(name, v, "an integer >= 2")
-    cfg = EvolveConfig(L=L, f=args.f, delta=delta, crs=crs, nx=args.nx, ny=args.ny, beta=args.beta,
-                       theta=args.theta, D=args.D, init=args.init, noise=args.noise, seed=args.seed,
-                       dt0=args.dt0, dt_max=args.dt_max, rtol=args.rtol, adaptive=not args.fixed_dt,
-                       init_mode=args.init_mode, init_amplitude=args.init_amplitude, model=args.model,
-                       tau=args.tau, upwind=args.upwind)
-    return cfg.validate()
-
-
-def _check_run_options(args, cfg) -> None:
-    from fegran.base.errors import ParameterError
-    from fegran.cli.guard import check_memory, check_out_dir
-
-    if args.t_end is not None and not (args.t_end > 0 and math.isfinite(args.t_end)):
-        raise ParameterError("t-end", args.t_end, "> 0 (finite)")
-    if not (args.steady_tol > 0 and math.isfinite(args.steady_tol)):
-        raise ParameterError("steady-tol", args.steady_tol, "> 0 (finite)")
-    if not (args.t_max > 0 and math.isfinite(args.t_max)):
-        raise ParameterError("t-max", args.t_max, "> 0 (finite)")
-    if not (0 <= args.seed < 2**32):
-        raise ParameterError("seed", args.seed, "an integer in [0, 2^32 - 1]")
-    for name in ("checkpoint_every", "snapshot_every"):
-        if getattr(args, name) < 0:
-            raise ParameterError(name.replace("_", "-"), getattr(args, name), ">= 0 (0: never)")
+    p = parameters(args, delta="delta")
+    opts = dict(nx=args.nx, ny=args.ny, beta=args.beta, theta=args.theta, D=args.D, model=args.model, tau=args.tau,
+                upwind=args.upwind, init=args.init, noise=args.noise, seed=args.seed, init_mode=args.init_mode,
+                init_amplitude=args.init_amplitude, dt0=args.dt0, dt_max=args.dt_max, rtol=args.rtol,
+                fixed_dt=args.fixed_dt)
+    cfg = evolve_config(p, **opts)
     check_memory("evolve", cfg.nx, cfg.ny, insist=args.no_memory_check)
     out = check_out_dir("out", args.out)
     if not args.resume and (out / "checkpoint" / "state.json").exists():
@@ -73,117 +43,28 @@ def _check_run_options(args, cfg) -> None:
                              f"({out / 'checkpoint' / 'state.json'} does not exist; "
                              "run without --resume to start afresh)")
 
-
-def cmd_evolve(args) -> int:
-    cfg = _config(args)
-    _check_run_options(args, cfg)
-    # everything is validated: only now may files be written
-    from mpi4py import MPI
-
-    from fegran.base.errors import ConvergenceError, Interrupted
-    from fegran.evolve import Evolution, Runner, validate_checkpoint
-    from fegran.cli.guard import lock_out, remove_previous
-
-    out = Path(args.out)
-    if args.resume:                  # the whole checkpoint is checked before anything is built
-        validate_checkpoint(out / "checkpoint", cfg, MPI.COMM_WORLD.size)
-    evo = Evolution(cfg, MPI.COMM_WORLD)
-    on_snapshot = None
-    if getattr(args, "png", True):      # (--no-png has no default in the namespace: see register)
-        from fegran.figures.evolution import snapshot_title
-        from fegran.figures.fields import density_png
-
-        def on_snapshot(runner, rec):
-            return density_png(runner.evo, out / "png" / f"density_{rec['index']:05d}.png",
-                               snapshot_title(runner.evo, rec["t"], Yc=rec["Yc"], n_clusters=rec["n_clusters"]))
-
-    runner = Runner(evo, out=out, checkpoint_every=args.checkpoint_every, snapshot_every=args.snapshot_every,
-                    progress=not args.no_progress, on_snapshot=on_snapshot, vtk=args.vtk)
-    lock_out(out)                    # a second run on this --out is refused
-    if not args.resume:              # a fresh run: no file of an earlier run stays beside this one's
-        old = [str(p.relative_to(out)) for pat in ("png/density_*.png", "snapshots/snap_*.npz")
-               for p in sorted(out.glob(pat))]
-        remove_previous(out, ["result.json", "series.csv", "series.json", "density.xdmf", "density.h5", "density.pvd",
-                              "clusters.png", *old])
+    def before_writing():
+        lock_out(out)                    # a second run on this --out is refused
+        if not args.resume:              # a fresh run: no file of an earlier run stays beside this one's
+            old = [str(q.relative_to(out)) for pat in ("png/density_*.png", "snapshots/snap_*.npz")
+                   for q in sorted(out.glob(pat))]
+            return remove_previous(out, [*RUN_FILES, *old])
     try:
-        res = runner.run(t_end=args.t_end if args.t_end is not None else args.t_max,
-                         until_steady=args.until_steady, steady_tol=args.steady_tol, resume=args.resume)
+        r = evolve(p, t_end=args.t_end, until_steady=args.until_steady, steady_tol=args.steady_tol, t_max=args.t_max,
+                   out=out, resume=args.resume, checkpoint_every=args.checkpoint_every,
+                   snapshot_every=args.snapshot_every, png=getattr(args, "png", True), vtk=args.vtk,
+                   progress=not args.no_progress, before_writing=before_writing, **opts)
     except ConvergenceError as e:
         # one JSON object with the failure (exit 3); the checkpoint holds the last accepted state
-        d = _failure(runner, cfg, args, e)
-        if MPI.COMM_WORLD.rank == 0:     # result.json describes this run: its failure
-            from fegran.base.jsonutil import write_json_atomic
-            write_json_atomic(out / "result.json", d)
-        emit(args, d, human=lambda r: f"not converged: {r['error']}")
+        emit(args, e.result.as_dict(), human=lambda r: f"not converged: {r['error']}")
         return 3
-    except KeyboardInterrupt:
-        ck = out / "checkpoint" / "state.json"
-        where = (f"last checkpoint {ck.parent} at t = {_ck_time(ck)}; continue with --resume" if ck.exists()
-                 else "no checkpoint written yet")
-        raise Interrupted(f"interrupted at t = {runner.t:.6g} (step {runner.step_no}); {where}") from None
-    d = res.as_dict()
-    if res.stopped_by == "t-max":
-        import logging
-        logging.getLogger("fegran").warning("--until-steady: reached --t-max = %g before a steady state "
-                                            "(relative rate %.3g > --steady-tol = %g)", args.t_max,
-                                            res.rate_final, args.steady_tol)
-    if getattr(args, "png", True) and MPI.COMM_WORLD.rank == 0:
-        from fegran.figures.evolution import series_png
-
-        d["clusters_png"] = str(series_png(runner.series, out / "clusters.png",
-                                           title=f"L={args.L:g}, f={args.f:g}, Delta={args.delta:g}"))
-    d["series"] = d["series_csv"]
-    d.update({"L": float(args.L), "L_crs": cfg.L, "f": cfg.f, "delta": cfg.delta, "crs": cfg.crs.name,
-              "nx": cfg.nx, "ny": cfg.ny, "theta": cfg.theta, "seed": cfg.seed, "model": cfg.model,
-              "tau": cfg.tau if cfg.model == "inertial" else None})
-    if cfg.init_mode is not None:       # the mode's amplitude in the series: its fitted rate
-        d["mode"] = _mode_fit(runner, evo, cfg)
-    d.pop("snapshots")
-    d["n_snapshots"] = len(res.snapshots)
-    emit(args, d, human=lambda r: (f"t = {r['t_end']:.6g} after {r['steps']} steps ({r['rejected']} rejected), "
-                                   f"steady: {r['steady']}\n"
-                                   f"Yc = {r['Yc_final']:+.5f}, clusters = {r['n_clusters_final']}, "
-                                   f"z_min = {r['z_min_final']:.5g}, mass drift = {r['mass_drift']:.2e}\n"
-                                   f"{r['steps_per_second']:.2f} steps/s, wall {r['wall_time']:.1f} s; "
-                                   f"series in {r['series']}"))
+    emit(args, r.as_dict(), human=lambda r: (f"t = {r['t_end']:.6g} after {r['steps']} steps ({r['rejected']} "
+                                             f"rejected), steady: {r['steady']}\n"
+                                             f"Yc = {r['Yc_final']:+.5f}, clusters = {r['n_clusters_final']}, "
+                                             f"z_min = {r['z_min_final']:.5g}, mass drift = {r['mass_drift']:.2e}\n"
+                                             f"{r['steps_per_second']:.2f} steps/s, wall {r['wall_time']:.1f} s; "
+                                             f"series in {r['series']}"))
     return 0
-
-
-def _mode_fit(runner, evo, cfg) -> dict:
-    """``sigma`` of the started mode (dispersion relation, this x-mesh) and the rate fitted to the run."""
-    import math
-
-    from fegran.evolve.growth import fit_growth_rate
-
-    t = [r["t"] for r in runner.series]
-    a = [r["mode_amplitude"] for r in runner.series]
-    out = {"m": cfg.init_mode, "k": cfg.init_mode * math.pi / cfg.delta, "sigma": evo.mode_sigma.real,
-           "sigma_imag": evo.mode_sigma.imag, "sigma_fit": None, "fit": None}
-    if len(t) >= 4:
-        fit = fit_growth_rate(t, a, t_min=0.1 * t[-1])
-        out.update({"sigma_fit": fit["rate"], "fit": fit, "rel_diff": (fit["rate"] - out["sigma"]) / abs(out["sigma"])})
-    return out
-
-
-def _ck_time(state_json: Path) -> str:
-    import json
-
-    try:
-        return f"{float(json.loads(state_json.read_text())['t']):.6g}"
-    except Exception:
-        return "?"
-
-
-def _failure(runner, cfg, args, e) -> dict:
-    """The JSON of a run whose Newton failed: where, with what dt, the run so far (exit code 3)."""
-    last = runner.series[-1] if runner.series else {}
-    return {"converged": False, "error": str(e), "t_failed": runner.t, "steps": runner.step_no,
-            "rejected": runner.rejected, "residual_history": e.history, "dt_history": getattr(e, "dt_history", []),
-            "checkpoint": e.path, "series": str(Path(args.out) / "series.csv") if runner.series else None,
-            "Yc_last": last.get("Yc"), "z_min_last": last.get("z_min"), "mass_drift": runner.max_drift,
-            "L": float(args.L), "L_crs": cfg.L, "f": cfg.f, "delta": cfg.delta, "crs": cfg.crs.name,
-            "nx": cfg.nx, "ny": cfg.ny, "theta": cfg.theta, "seed": cfg.seed, "model": cfg.model,
-            "tau": cfg.tau if cfg.model == "inertial" else None, "config": cfg.to_dict()}
 
 
 def register(subparsers) -> None:

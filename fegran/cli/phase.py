@@ -1,4 +1,4 @@
-"""``fegran phase-diagram``: the (L, f) phase diagram of the strip state (issue 11 section 4, ``docs/phase.md``).
+"""``fegran phase-diagram``: the (L, f) phase diagram of the strip state (``docs/phase.md``).
 
 ``fegran phase-diagram [--L-min 1e2 --L-max 1e6 --nL 30 --nf 24] [--crs grossman|jr] --out DIR --json``
 prints, per L value of the log grid (both ends included; the paper's L),
@@ -7,17 +7,12 @@ prints, per L value of the log grid (both ends included; the paper's L),
 ``delta_c_contours`` ``{level: [[L, f_lo, f_hi], ...]}`` (``Delta_c < level``
 between ``f_lo`` and ``f_hi``), the marked points (the paper's and the matched
 f*) and the PNG.  Under ``mpirun -n N`` the L values are split over the ranks;
-``DIR/cache/phase/`` holds one record per point and makes a rerun resume.
+``DIR/cache/phase/`` holds one record per point and makes a rerun resume.  The step is
+:func:`fegran.api.phase_diagram`.
 """
 from __future__ import annotations
 
-import logging
-import os
-from pathlib import Path
-
-from fegran.cli import add_common, emit
-
-log = logging.getLogger("fegran.cli")
+from fegran.cli import add_common, emit, parameters
 
 
 def _levels(text: str):
@@ -46,36 +41,18 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from fegran.base.errors import ParameterError
-    from fegran.base.jsonutil import write_json_atomic
+    from fegran.api import phase_diagram
     from fegran.cli.guard import check_out_dir, lock_out
-    from fegran.constitutive.relations import A_GROSSMAN
-    from fegran.wnl.phase import PhaseSettings, compute_diagram
 
-    if args.crs != "grossman" and args.a is not None:
-        raise ParameterError("a", args.a, "unset with --crs jr (a is the Grossman free-volume constant)")
-    a = A_GROSSMAN if args.a is None else float(args.a)
-    if not (0.0 <= a < 1.0):
-        raise ParameterError("a", a, "in [0, 1)")
-    s = PhaseSettings(crs=args.crs, a=a, L_min=args.L_min, L_max=args.L_max, nL=args.nL, nf=args.nf,
-                      levels=_levels(args.delta_c), wnl_method=args.wnl_method)
+    p = parameters(args, f=False)
+    levels = _levels(args.delta_c)
     check_out_dir("out", args.out)          # everything is checked before the first computation
-    lock_out(args.out)
-    out = Path(args.out)
-    d = compute_diagram(s, cache_dir=out / "cache" / "phase")
-    if d is None:                           # ranks > 0: rank 0 writes and prints
-        return 0
-    res = d.as_dict()
-    stem = f"phase_diagram_{s.crs}"
-    res["png"] = None
-    if not args.no_png:
-        from fegran.figures.phase import phase_diagram_png
-
-        res["png"] = str(phase_diagram_png(res, out / f"{stem}.png"))
-    res["json"] = os.path.abspath(out / f"{stem}.json")
-    write_json_atomic(out / f"{stem}.json", res)
-    emit(args, res, human=lambda o: (
-        f"phase diagram ({s.crs} CRs): {len(o['points'])} L values in [{s.L_min:g}, {s.L_max:g}], "
+    r = phase_diagram(p, L_min=args.L_min, L_max=args.L_max, nL=args.nL, nf=args.nf, delta_c=levels,
+                      wnl_method=args.wnl_method, out=args.out, png=not args.no_png,
+                      before_writing=lambda: lock_out(args.out))
+    emit(args, r.as_dict(), human=lambda o: (
+        f"phase diagram ({o['settings']['crs']} CRs): {len(o['points'])} L values in "
+        f"[{args.L_min:g}, {args.L_max:g}], "
         f"{o['seconds']:.1f} s on {o['ranks']} rank(s), {o['cached']} point(s) from the cache\n"
         f"paper's point (L = {o['marked']['paper']['L']:g}, f = {o['marked']['paper']['f']}): "
         f"{o['marked']['paper']['region']}\n"

@@ -1,4 +1,4 @@
-"""``fegran selection``: how many clusters nucleate, and which state is selected (issue 11, section 2).
+"""``fegran selection``: how many clusters nucleate, and which state is selected.
 
 Runs :class:`fegran.evolve.selection.SelectionStudy`: one time-dependent run
 from the strip plus seeded noise for every ``--deltas`` x ``--seeds``, until
@@ -9,73 +9,35 @@ time to a single cluster, the final corner and Yc, and -- with
 ``--predict`` -- the fastest admissible mode ``m pi/Delta`` of the
 dispersion relation and the counts it predicts, beside ``Delta/Delta_c``.
 Under ``mpirun -n N`` the runs are dealt out over the ranks.  Writes
-``selection.json`` and ``selection.png`` into ``--out``.
+``selection.json`` and ``selection.png`` into ``--out``.  The step is
+:func:`fegran.api.selection`.
 """
 from __future__ import annotations
 
 import argparse
-import math
-from pathlib import Path
 
-from fegran.cli import add_common, crs_and_L, emit
-
-
-def _study(args):
-    from fegran.base.errors import ParameterError
-    from fegran.cli.guard import require_delta, require_finite
-    from fegran.evolve.selection import SelectionStudy
-
-    crs, L = crs_and_L(args)
-    deltas = [require_delta("deltas", d) for d in args.deltas]
-    if args.seeds < 1 or args.seeds > 1000:
-        raise ParameterError("seeds", args.seeds, "an integer in [1, 1000] (runs use seeds 0 .. N-1)")
-    if args.nx < 2:
-        raise ParameterError("nx", args.nx, "an integer >= 2")
-    require_finite("D", args.D, 1e-6, 1e6, "in [1e-6, 1e6] (friction mobility)")
-    if not (args.t_end > 0 and math.isfinite(args.t_end)):
-        raise ParameterError("t-end", args.t_end, "> 0 (finite)")
-    if args.model == "inertial":
-        require_finite("tau", args.tau, 1e-6, 1e8, "in [1e-6, 1e8] (friction time, units of t_0)")
-        require_finite("upwind", args.upwind, 0.0, 1.0, "in [0, 1] (1: upwind momentum flux, 0: central)")
-    return SelectionStudy(L=L, f=args.f, deltas=deltas, seeds=list(range(args.seeds)), crs=crs, nx=args.nx, D=args.D,
-                          noise=args.noise, t_end=args.t_end, dt_max=args.dt_max,
-                          steady_tol=args.steady_tol, model=args.model, tau=args.tau, upwind=args.upwind).validate()
+from fegran.cli import add_common, emit, parameters
 
 
 def cmd_selection(args) -> int:
-    from mpi4py import MPI
-
+    from fegran.api import selection
+    from fegran.api.runs import evolve_config
     from fegran.cli.guard import check_memory, check_out_dir, lock_out
-    from fegran.strip.stability import solve_stability
 
-    study = _study(args)
-    for d in study.deltas:
-        cfg = study.config(d, 0)
-        check_memory("evolve", cfg.nx, cfg.ny, insist=False)
-    out = check_out_dir("out", args.out)
-    study.check_cache(out)
-    lock_out(out)
-    res = study.run(out, comm=MPI.COMM_WORLD, progress=False)
-    st = solve_stability(study.L, study.f, study.crs)
-    res["delta_c"] = st.delta_c
-    if args.predict:
-        from fegran.evolve.selection import predictions
+    p = parameters(args)
 
-        res["predictions"] = predictions(study, st.delta_c) if st.delta_c else None
-    if MPI.COMM_WORLD.rank == 0:
-        from fegran.base.jsonutil import write_json_atomic
-        from fegran.figures.selection import selection_png
-
-        if st.delta_c:
-            res["png"] = selection_png([res], out / "selection.png", st.delta_c, res.get("predictions"),
-                                       title=f"L = {args.L:g}, f = {study.f:g} ({study.crs.name} CRs), "
-                                             f"nx = {study.nx}, D = {study.D:g}, noise {study.noise:g}"
-                                             + (f", inertial tau = {study.tau:g}" if study.model == "inertial" else ""))
-        write_json_atomic(out / "selection.json", res)
-    res["L_paper"] = float(args.L)
-    emit(args, res, human=lambda r: "\n".join(
-        f"Delta = {p['delta']:g}: nucleated {p['n_nucleated']} (mean {p['mean']:.2f}), single cluster from "
-        f"t = {p['t_single']}, corners {p['corner']}" for p in r["per_delta"]))
+    def before_writing():                # the deltas are checked: the memory of the largest box, the lock
+        for d in args.deltas:
+            cfg = evolve_config(p.replace(delta=d), nx=args.nx)
+            check_memory("evolve", cfg.nx, cfg.ny, insist=False)
+        check_out_dir("out", args.out)
+        lock_out(args.out)
+    r = selection(p, deltas=args.deltas, seeds=args.seeds, nx=args.nx, D=args.D, noise=args.noise, t_end=args.t_end,
+                  dt_max=args.dt_max, steady_tol=args.steady_tol, model=args.model, tau=args.tau, upwind=args.upwind,
+                  predict=args.predict, out=args.out, before_writing=before_writing)
+    emit(args, r.as_dict(), human=lambda r: "\n".join(
+        f"Delta = {q['delta']:g}: nucleated {q['n_nucleated']} (mean {q['mean']:.2f}), single cluster from "
+        f"t = {q['t_single']}, corners {q['corner']}" for q in r["per_delta"]))
     return 0
 
 

@@ -21,15 +21,14 @@ states are exactly one mirror pair of single corner islands); ``attempts``.
 ``--out DIR``: ``states.json`` and, per state, ``state_<i>.xdmf`` (z, n, T,
 psi on the physical box) and ``state_<i>.vtu`` (``--no-vtk``: none).
 Exit code 3 (one JSON object, ``converged: false``) if no guess converged.
+The step is :func:`fegran.api.states`.
 """
 from __future__ import annotations
 
 import argparse
-import math
-import time
 from pathlib import Path
 
-from fegran.cli import add_common, crs_and_L, emit
+from fegran.cli import add_common, emit, parameters
 
 
 def register(subparsers) -> None:
@@ -60,41 +59,13 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def _validate(args):
-    """Every input check before anything is built or written (ParameterError: exit code 2)."""
-    from fegran.base.errors import ParameterError, require_positive
-    from fegran.cli.guard import check_box_mesh, check_memory, check_out_dir, check_petsc_options, require_delta
-    from fegran.strip.shooting import check_f
+def _amplitudes(text: str) -> list:
+    from fegran.base.errors import ParameterError
 
-    crs, L = crs_and_L(args)
-    check_f(L, args.f, crs)
-    require_delta("delta", require_positive("delta", args.delta))
-    check_box_mesh(args)
-    if args.j_max is not None and not 0 <= args.j_max <= 64:
-        raise ParameterError("j-max", args.j_max, "in [0, 64]")
     try:
-        amps = [float(a) for a in str(args.amplitudes).split(",")]
+        return [float(a) for a in str(text).split(",")]
     except ValueError:
-        raise ParameterError("amplitudes", args.amplitudes, "comma-separated numbers in (0, 100]") from None
-    for a in amps:
-        if not (math.isfinite(a) and 0 < a <= 100):
-            raise ParameterError("amplitudes", a, "in (0, 100]")
-    if not 1 <= args.max_per_guess <= 100:
-        raise ParameterError("max-per-guess", args.max_per_guess, "in [1, 100]")
-    check_memory("steady", args.nx, args.ny, args.degree, insist=args.no_memory_check)
-    check_out_dir("out", args.out)
-    check_petsc_options(args.petsc_options)
-    args.amplitude_list = amps
-    return crs, L
-
-
-def selection_verdict(states, delta: float, tol: float) -> dict:
-    """Which states are stable, and whether they are exactly the corner-island mirror pair (the paper's claim)."""
-    stable = [s for s in states if s.stable]
-    corner = [s.index for s in stable if s.corner_island(delta, tol)]
-    return {"stable_states": [s.index for s in stable], "corner_island_states": corner,
-            "corner_island_only_stable": bool(stable) and len(corner) == len(stable),
-            "unknown_stability": [s.index for s in states if s.stable is None]}
+        raise ParameterError("amplitudes", text, "comma-separated numbers in (0, 100]") from None
 
 
 def _remove_state_files(out: Path, comm) -> list:
@@ -115,56 +86,30 @@ def _remove_state_files(out: Path, comm) -> list:
 
 
 def run(args) -> int:
-    crs, L = _validate(args)
     from mpi4py import MPI
 
+    from fegran.api import states
     from fegran.base.errors import ConvergenceError
-    from fegran.base.io import state_functions, write_json, write_state, write_vtk
-    from fegran.cli.guard import lock_out
-    from fegran.continuation.states import StateSearch
-    from fegran.steady.problem import SteadyProblem
+    from fegran.cli.guard import check_box_mesh, check_memory, check_out_dir, check_petsc_options, lock_out
 
-    comm = MPI.COMM_WORLD
-    t0 = time.perf_counter()
-    problem = SteadyProblem(L, args.f, args.delta, crs=crs, nx=args.nx, ny=args.ny, degree=args.degree,
-                            beta=args.beta)
-    lock_out(args.out)
-    removed = _remove_state_files(Path(args.out), comm) if args.out is not None else []
-    search = StateSearch(problem, preset=args.solver, j_max=args.j_max, amplitudes=args.amplitude_list,
-                         max_per_guess=args.max_per_guess,
-                         stability=None if args.stability == "none" else args.stability)
-    common = {"L": L, "L_paper": args.L, "f": args.f, "delta": args.delta, "crs": crs.name, "nx": args.nx,
-              "ny": args.ny, "degree": args.degree, "ndofs": problem.ndofs, "ranks": comm.size,
-              "delta_c_1d": search.delta_c_1d, "j_max": search.j_max}
+    p = parameters(args, delta="delta")
+    check_box_mesh(args)
+    amps = _amplitudes(args.amplitudes)
+    check_memory("steady", args.nx, args.ny, args.degree, insist=args.no_memory_check)
+    check_out_dir("out", args.out)
+    check_petsc_options(args.petsc_options)
+
+    def before_writing():
+        lock_out(args.out)
+        return _remove_state_files(Path(args.out), MPI.COMM_WORLD) if args.out is not None else []
     try:
-        res = search.run()
+        r = states(p, nx=args.nx, ny=args.ny, degree=args.degree, beta=args.beta, j_max=args.j_max, amplitudes=amps,
+                   max_per_guess=args.max_per_guess, stability=args.stability, solver=args.solver, out=args.out,
+                   vtk=args.vtk, before_writing=before_writing)
     except ConvergenceError as e:
-        out = dict(common, converged=False, error=str(e), residual_history=e.history, states=[],
-                   attempts=search.attempts, seconds=time.perf_counter() - t0)
-        if args.out is not None:
-            out["files"] = {"summary": str(Path(args.out) / "states.json")}
-            write_json(Path(args.out) / "states.json", out, comm=comm)
-        emit(args, out, human=lambda r: f"not converged: {r['error']}")
+        emit(args, e.result.as_dict(), human=lambda r: f"not converged: {r['error']}")
         return 3
-    tol = args.delta / args.ny                     # a cluster within one cell of a wall is a corner cluster
-    out = dict(common, converged=True, n_states=len(res.states), states=[s.as_dict() for s in res.states],
-               **selection_verdict(res.states, args.delta, tol), attempts=res.attempts,
-               search_seconds=res.seconds, removed_previous=removed)
-    if args.out is not None:
-        d = Path(args.out)
-        files = {"summary": str(d / "states.json")}
-        for s, rec in zip(res.states, out["states"]):
-            search.set_state(s)
-            name = f"state_{s.index:02d}"
-            fields = state_functions(problem)
-            rec["file"] = str(write_state(d / f"{name}.xdmf", problem, functions=fields))
-            if args.vtk:
-                rec["vtk"] = str(write_vtk(d / name, problem, functions=fields))
-        out["files"] = files
-    out["seconds"] = time.perf_counter() - t0
-    if args.out is not None:
-        write_json(Path(args.out) / "states.json", out, comm=comm)
-    emit(args, out, human=_human)
+    emit(args, r.as_dict(), human=_human)
     return 0
 
 

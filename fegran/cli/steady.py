@@ -10,15 +10,14 @@ Examples::
 Without ``--perturb`` Newton starts from the strip state Z(x) (shooting);
 ``--perturb A`` adds ``A cos(pi eta) Y(x)/F(Z)``, the critical lateral mode
 in the paper's normalisation ``psi = Psi + A Y cos(k y)``, ``Y(0) = 1``.
+The step is :func:`fegran.api.steady`.
 """
 from __future__ import annotations
 
 import argparse
-import math
-import time
 from pathlib import Path
 
-from fegran.cli import add_common, crs_and_L, emit
+from fegran.cli import add_common, emit, parameters
 
 
 def register(subparsers) -> None:
@@ -52,90 +51,39 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def _validate(args):
-    """All input checks, before anything is built or written (exit code 2 via ParameterError)."""
-    from fegran.base.errors import ParameterError, require_positive
-    from fegran.cli.guard import (check_box_mesh, check_memory, check_mesh_file, check_out_dir, check_petsc_options,
-                                  require_delta)
-    from fegran.steady.solver import check_multiplier
-    from fegran.strip.shooting import check_f
+def run(args) -> int:
+    from mpi4py import MPI
 
-    crs, L = crs_and_L(args)
-    check_f(L, args.f, crs)
-    require_positive("delta", args.delta)
-    require_delta("delta", args.delta)
+    from fegran.api import steady
+    from fegran.base.errors import ConvergenceError
+    from fegran.base.io import remove_vtk
+    from fegran.cli.guard import (check_box_mesh, check_memory, check_mesh_file, check_out_dir, check_petsc_options,
+                                  lock_out, read_mesh_checked, remove_previous)
+
+    p = parameters(args, delta="delta")
     check_box_mesh(args)
-    if not math.isfinite(args.perturb):
-        raise ParameterError("perturb", args.perturb, "finite")
-    check_multiplier(args.multiplier)
-    if args.max_it is not None and args.max_it < 1:
-        raise ParameterError("max-it", args.max_it, ">= 1")
-    if args.max_it is not None and args.max_it > 100000:
-        raise ParameterError("max-it", args.max_it, "<= 100000")
     if args.mesh is not None:
         check_mesh_file(args.mesh)
     else:
         check_memory("steady", args.nx, args.ny, args.degree, insist=args.no_memory_check)
     check_out_dir("out", args.out)
     check_petsc_options(args.petsc_options)
-    return crs, L
-
-
-def run(args) -> int:
-    crs, L = _validate(args)
-    from mpi4py import MPI
-
-    from fegran.base.errors import ConvergenceError
-    from fegran.cli.guard import lock_out, read_mesh_checked, remove_previous
-    from fegran.base.io import remove_vtk, state_functions, vtk_path, write_json, write_state, write_vtk
-    from fegran.steady.problem import SteadyProblem
-    from fegran.steady.solver import SteadySolver
-
-    t0 = time.perf_counter()
     mesh = read_mesh_checked(args.mesh, MPI.COMM_WORLD) if args.mesh else None
-    problem = SteadyProblem(L, args.f, args.delta, crs=crs, nx=args.nx, ny=args.ny, degree=args.degree,
-                            beta=args.beta, mesh=mesh)
-    problem.initial_guess(perturb=args.perturb)     # may raise ParameterError (A too large): nothing written yet
-    lock_out(args.out)                              # a second run on this --out is refused
-    stale = remove_previous(args.out, _RESULT_FILES)     # no file of an earlier run may sit beside this run's
-    if args.out is not None:
-        remove_vtk(Path(args.out) / "steady", MPI.COMM_WORLD)    # ... nor its VTK files (.vtu, .pvtu, pieces)
-    options = {} if args.max_it is None else {"snes_max_it": args.max_it}
-    solver = SteadySolver(problem, preset=args.solver, options=options, failure_dir=args.out,
-                          multiplier=args.multiplier)
-    common = dict(crs=crs.name, L_paper=args.L, perturb=args.perturb, solver=args.solver, multiplier=args.multiplier,
-                  ksp_type=solver.ksp_type, pc_type=solver.pc_type, snes_type=solver.snes.getType(),
-                  ranks=MPI.COMM_WORLD.size)
+
+    def before_writing():
+        lock_out(args.out)                              # a second run on this --out is refused
+        stale = remove_previous(args.out, _RESULT_FILES)     # no file of an earlier run may sit beside this run's
+        if args.out is not None:
+            remove_vtk(Path(args.out) / "steady", MPI.COMM_WORLD)    # ... nor its VTK files (.vtu, .pvtu, pieces)
+        return stale
     try:
-        res = solver.solve()
-    except ConvergenceError as e:
-        # The contract: one JSON object even on failure, flagged converged = false; the
-        # diagnostics are those of the last finite iterate (saved to e.path), exit code 3.
-        out = problem.diagnostics()
-        out.update(common, converged=False, error=str(e), residual_history=e.history, failed_iterate=e.path,
-                   snes_iterations=solver.snes.getIterationNumber(), seconds_total=time.perf_counter() - t0)
-        if args.out is not None:           # the directory describes this (failed) run, nothing else
-            out["files"] = {"failed_iterate": e.path, "summary": str(Path(args.out) / "steady.json")}
-            out["removed_previous"] = stale
-            write_json(Path(args.out) / "steady.json", out, comm=MPI.COMM_WORLD)
-        emit(args, out, human=lambda r: f"not converged: {r['error']}")
+        r = steady(p, nx=args.nx, ny=args.ny, degree=args.degree, beta=args.beta, mesh=mesh, perturb=args.perturb,
+                   solver=args.solver, multiplier=args.multiplier, max_it=args.max_it, out=args.out, vtk=args.vtk,
+                   before_writing=before_writing)
+    except ConvergenceError as e:       # one JSON object even on failure (converged = false), exit code 3
+        emit(args, e.result.as_dict(), human=lambda r: f"not converged: {r['error']}")
         return 3
-    out = problem.diagnostics()
-    out.update(res.as_dict())
-    out.update(common, seconds_total=time.perf_counter() - t0,
-               strip={"lam": problem.strip.lam, "z0": problem.strip.z0, "z1": problem.strip.z1})
-    if args.out is not None:
-        d = Path(args.out)
-        out["files"] = {"fields": str(d / "steady.xdmf"), "summary": str(d / "steady.json")}
-        out["vtk"] = str(vtk_path(d / "steady", MPI.COMM_WORLD)) if args.vtk else None
-        if args.vtk:
-            out["files"]["vtk"] = out["vtk"]
-        fields = state_functions(problem)                # one state for both files
-        write_state(d / "steady.xdmf", problem, functions=fields)
-        if args.vtk:
-            write_vtk(d / "steady", problem, functions=fields)
-        write_json(d / "steady.json", out, comm=MPI.COMM_WORLD)
-    emit(args, out, human=_human)
+    emit(args, r.as_dict(), human=_human)
     return 0
 
 

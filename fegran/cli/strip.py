@@ -9,14 +9,14 @@
 
 ``--L`` is always the paper's L; with ``--crs jr`` it is converted to the JR
 coefficient of the same physical box (reported as ``L_crs``).  All parameters
-are validated before anything is computed or written.
+are validated before anything is computed or written.  The steps are
+:func:`fegran.api.strip`, :func:`fegran.api.stability`, :func:`fegran.api.stability_curve`.
 """
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
-from fegran.cli import add_common, crs_and_L, emit
+from fegran.cli import add_common, emit, parameters
 
 
 def _mesh_options(p: argparse.ArgumentParser) -> None:
@@ -24,90 +24,31 @@ def _mesh_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--degree", type=int, default=2, choices=[1, 2], help="Lagrange degree (default 2)")
 
 
-def _check_cells(args) -> None:
-    from fegran.base.errors import ParameterError
-
-    if args.cells < 4:
-        raise ParameterError("cells", args.cells, "an integer >= 4 (cells of the 1D mesh)")
-    if args.cells > 200000:
-        raise ParameterError("cells", args.cells, "<= 200000 (cells of the 1D mesh)")
-
-
-def _head(args, crs, L) -> dict:
-    return {"L": float(args.L), "L_crs": L, "crs": crs.name, "a": getattr(crs, "a", None)}
-
-
 def cmd_strip(args) -> int:
-    from fegran.strip.shooting import check_f, shoot
+    from fegran.api import strip
 
-    crs, L = crs_and_L(args)
-    check_f(L, args.f, crs)
-    _check_cells(args)
-    if args.method == "fe":
-        from fegran.strip.fe import solve_strip_fe
-
-        st = solve_strip_fe(L, args.f, crs, cells=args.cells, degree=args.degree)
-        extra = {"cells": args.cells, "degree": args.degree, "newton_steps": st.newton_steps}
-    else:
-        st = shoot(L, args.f, crs)
-        extra = {}
-    out = _head(args, crs, L)
-    out.update({k: v for k, v in st.as_dict().items() if k not in ("L", "crs")})
-    out.update(extra)
-    emit(args, out)
+    emit(args, strip(parameters(args), method=args.method, cells=args.cells, degree=args.degree).as_dict())
     return 0
 
 
 def cmd_stability(args) -> int:
-    from fegran.strip.stability import solve_stability
-    from fegran.strip.shooting import check_f
+    from fegran.api import stability
 
-    crs, L = crs_and_L(args)
-    check_f(L, args.f, crs)
-    _check_cells(args)
-    r = solve_stability(L, args.f, crs, cells=args.cells, degree=args.degree)
-    out = _head(args, crs, L)
-    out.update({k: v for k, v in r.as_dict().items() if k not in ("L", "crs")})
-    emit(args, out)
+    emit(args, stability(parameters(args), cells=args.cells, degree=args.degree).as_dict())
     return 0
 
 
 def cmd_stability_curve(args) -> int:
-    from fegran.base.errors import ParameterError
-
-    crs, L = crs_and_L(args)
-    _check_cells(args)
-    if args.n < 2:
-        raise ParameterError("n", args.n, "an integer >= 2 (points of f)")
-    if args.n > 10000:
-        raise ParameterError("n", args.n, "<= 10000 (points of f)")
+    from fegran.api import stability_curve
     from fegran.cli.guard import check_out_dir, lock_out
-    from fegran.base.jsonutil import write_json_atomic
 
+    p = parameters(args, f=False)
     check_out_dir("out", args.out)
-    # everything is validated: only now may the output directory be created
-    lock_out(args.out)
-    from fegran.figures.base import marginal_curve_png
-    from fegran.base.jsonutil import write_json_atomic
-    from fegran.strip.stability import marginal_curve
-
-    mc = marginal_curve(L, crs, n=args.n, cells=args.cells, degree=args.degree)
-    out_dir = Path(args.out)
-    stem = f"marginal_curve_{crs.name}_L{args.L:g}"
-    png = marginal_curve_png(mc, out_dir / f"{stem}.png", L_paper=float(args.L))
-    out = _head(args, crs, L)
-    out.update({k: v for k, v in mc.as_dict().items() if k not in ("L", "crs")})
-    out["png"] = str(png)
-    write_json_atomic(out_dir / f"{stem}.json", out)            # strict JSON, atomic
-    emit(args, out, human=lambda d: (f"f1 = {d['f1']}, f2 = {d['f2']}  (L = {d['L']:g}, {d['crs']})\n"
-                                     f"wrote {d['png']}"))
+    r = stability_curve(p, n=args.n, cells=args.cells, degree=args.degree, out=args.out,
+                        before_writing=lambda: lock_out(args.out))
+    emit(args, r.as_dict(), human=lambda d: (f"f1 = {d['f1']}, f2 = {d['f2']}  (L = {d['L']:g}, {d['crs']})\n"
+                                             f"wrote {d['png']}"))
     return 0
-
-
-def _jsonable(d: dict) -> dict:
-    from fegran.cli import _clean
-
-    return _clean(d)
 
 
 def register(subparsers) -> None:
