@@ -230,3 +230,20 @@ def check_evolve(d: dict, out: Path, ranks: int) -> None:
         frames = iio.imread(d["movie"], index=None)
         assert frames.shape[0] == d["frames"] >= 5
         assert not np.array_equal(frames[0], frames[-1])            # the picture changes
+
+
+# --------------------------------------------------------------------------- the study through fegran.api
+@checks("demo_study.py")
+def check_study(d: dict, out: Path, ranks: int) -> None:
+    # docs/model.md, reference table (shooting): z(0) = 6.31544, sigma_min = -13.948 at f = 0.030
+    assert d["z0"] == pytest.approx(6.31544, abs=1e-5)
+    assert d["sigma_min"] == pytest.approx(-13.948, abs=2e-3) and d["delta_c"] == pytest.approx(0.8412, abs=2e-4)
+    # the time-dependent model linearised on its P1 x-mesh against the SLEPc stability problem: k_c = pi/Delta_c
+    assert abs(d["k_c"] * d["delta_c"] / np.pi - 1.0) < 2e-3
+    # the 2D pitchfork against the 1D Delta_c (tiny P1 16x8: 1.3 %), the 2D state against MT420 (1D ODEs)
+    assert abs(d["delta_bif"] / d["delta_c"] - 1.0) < 0.03
+    assert d["B"] > 0 and abs(abs(d["Yc"]) / d["Yc_mt420"] - 1.0) < 0.10
+    # the run: exact mass conservation, the symmetry broken by the time it ends
+    assert d["mass_drift"] < 1e-12 and abs(d["Yc_final"]) > 0.03
+    for png in d["png"]:
+        _assert_png(png)
