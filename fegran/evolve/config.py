@@ -23,7 +23,7 @@ class EvolveConfig:
     """Everything that defines a run's result (checked again on ``--resume``).
 
     ``L`` is the CR set's own scaled coefficient (``crs.convert_L(L_paper)``,
-    which :func:`fegran.cli.crs_and_L` returns).
+    which is :attr:`fegran.api.Parameters.L_crs`).
     """
 
     L: float
@@ -68,7 +68,7 @@ class EvolveConfig:
             self.ny = max(2, int(math.ceil(self.nx * self.delta)))
 
     def validate(self) -> "EvolveConfig":
-        """Raise :class:`ParameterError` for any parameter outside its range."""
+        """Raise :class:`~fegran.base.errors.ParameterError` for any parameter outside its range."""
         require_positive("L", self.L)
         require_positive("delta", self.delta)
         check_f(self.L, self.f, self.crs)

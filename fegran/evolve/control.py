@@ -105,7 +105,7 @@ class StepControl:
         return False
 
     def _check_stall(self, dt: float) -> None:
-        """Raise :class:`ConvergenceError` when the accepted steps have collapsed: ``dt < STALL_RATIO t``
+        """Raise :class:`~fegran.base.errors.ConvergenceError` when the accepted steps have collapsed: ``dt < STALL_RATIO t``
         for ``STALL_STEPS`` consecutive steps (a run that would crawl on for ever at dt ~ 1e-7 while
         accepting every step; seen with the inertial model in jammed clusters).  The last accepted state
         is checkpointed first."""

@@ -19,7 +19,7 @@ perturbations and tests, so ``cos^2`` and ``sin^2`` terms both average to 1/2
 linearisation, so no equation is written twice.
 
 Base state.  The *discrete* strip of these forms on the same 1D mesh (the
-pseudo-transient Newton of :meth:`Dispersion._steady`: backward-Euler steps with
+pseudo-transient Newton of ``Dispersion._steady``: backward-Euler steps with
 ``dt`` growing to 1e12, which keep the mass ``∫ nt = f`` exactly), not the
 interpolant of the shooting strip.  At ``sigma = 0`` and ``k > 0`` the density row
 ``D ∫ grad_k(dP).grad_k(phi) = 0`` forces ``dP = d(p + q) = 0``, and the energy row
@@ -443,7 +443,7 @@ class Dispersion:
         return out
 
     def mode_shape(self, k: float):
-        """The leading eigenvector at ``k`` as nodal arrays (x sorted): ``x, dnt`` (real part, max |dnt| = 1)."""
+        """The leading eigenvector at ``k`` as nodal arrays (x sorted): ``x, dnt`` (real part, ``max |dnt| = 1``)."""
         (s, v), = self.eigenpairs(k, 1)
         Vn = self.W.sub(0).collapse()[0]
         x = Vn.tabulate_dof_coordinates()[:, 0]

@@ -204,7 +204,7 @@ class InertialForms(FrictionForms):
         r"""``eps ∫_F (j ⊗ v).n . [s]`` over the interior facets, ``v = j/nt``: the DG0 form of
         ``eps div(j ⊗ v)``, with the flux ``{j}(v.n) + (upwind/2)|v.n| [j]`` (``upwind = 1``:
         the upwind flux, the standard stabilisation of a DG advection term; its numerical
-        diffusion is O(h |v|); 0: the central flux).  Quadratic in ``j``, so it does not enter the
+        diffusion is ``O(h |v|)``; 0: the central flux).  Quadratic in ``j``, so it does not enter the
         linearisation about a state at rest (the dispersion relation)."""
         (nt, _), (j, _), (s, _) = u[0], u[self.J], tests[self.J]
         vn = ufl.inner(ufl.avg(j), n("+")) / ufl.avg(nt)       # nt is continuous: avg(v).n

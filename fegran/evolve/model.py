@@ -106,7 +106,7 @@ all walls and ``grad P = grad(p + q)``,
     \int_h (q^{k+1} - p_j(nt^{k+1})) r = 0,
 
 (the loss carries the floor factor of the section above; the two source
-terms of ``G_E`` are lumped, see :meth:`Evolution._operators`);
+terms of ``G_E`` are lumped, see :meth:`fegran.evolve.forms.FrictionForms.operators`);
 ``theta = 1`` (backward Euler, L-stable, default) or ``1/2`` (Crank-Nicolson),
 P1 x P1 x P1 on the physical box, graded toward x = 0; ``∫_h`` is the vertex
 (mass-lumped) rule, exact for P1.  Mass: with ``phi = 1`` (the sum of all P1

@@ -30,7 +30,7 @@ class EvolveResult:
     rejected: int
     mass0: float
     mass_final: float
-    mass_drift: float            #: max over the run of |M(t) - M(0)|/M(0)
+    mass_drift: float            #: max over the run of ``|M(t) - M(0)|/M(0)``
     Yc_final: float
     n_clusters_final: int
     z_min_final: float

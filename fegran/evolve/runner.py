@@ -24,7 +24,7 @@ from fegran.evolve.output import EvolveResult, Output, _Progress, _write_series
 
 
 class Runner(StepControl, SteadyTest, Checkpoints, Output):
-    """Drives an :class:`Evolution`: adaptive theta steps to ``t_end`` or to a steady state.
+    """Drives an :class:`~fegran.evolve.model.Evolution`: adaptive theta steps to ``t_end`` or to a steady state.
 
     Output directory layout (``out``): ``series.csv``/``series.json`` (one row
     per accepted step), ``density.xdmf`` (snapshots of ``nt`` and ``T``),

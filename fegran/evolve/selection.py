@@ -94,7 +94,7 @@ def clusters_of_mode(m: int) -> Tuple[int, int]:
 
 
 def run_statistics(series: Dict[str, list], z_dense: float = Z_DENSE) -> dict:
-    """The statistics of one run from its series (``t``, ``n_clusters``, ``z_min``; :data:`fegran.evolve.SERIES_KEYS`).
+    """The statistics of one run from its series (``t``, ``n_clusters``, ``z_min``; :data:`fegran.evolve.output.SERIES_KEYS`).
 
     See the module docstring for the definitions: ``n_nucleated`` is the maximum count;
     ``n_at_dense`` the count when ``z_min`` first falls below ``z_dense`` (the first
@@ -291,7 +291,7 @@ class SelectionStudy:
             keep_going: bool = False) -> dict:
         """All runs (dealt out over the ranks of ``comm``, each serial) and the statistics per Delta.
 
-        ``keep_going``: a run whose Newton fails (:class:`ConvergenceError`) does not stop the study; it is
+        ``keep_going``: a run whose Newton fails (:class:`~fegran.base.errors.ConvergenceError`) does not stop the study; it is
         reported as :meth:`unfinished` from its last checkpoint, with ``failed`` (the error's message, also
         kept in the run's ``failed.json`` until a later attempt succeeds; a later call tries it again).
         """
