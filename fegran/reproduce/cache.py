@@ -1,4 +1,4 @@
-"""The staged cache of the reproduction report: a :class:`Stage` is a function of a :class:`Context` (settings,
+"""The staged cache of the reproduction report: a :class:`~fegran.reproduce.cache.Stage` is a function of a :class:`Context` (settings,
 results of earlier stages) returning a JSON-able dict, cached in ``OUT/cache/<stage>.json`` with a hash of the
 settings it depends on, so a second call reuses completed stages and an interrupted run resumes where it stopped.
 """

@@ -50,7 +50,7 @@ class Comparison:
     a: Side
     b: Side
     agreement: float
-    measure: str            #: e.g. "rel. diff of |Yc|", "ratio - 1", "abs. diff"
+    measure: str            #: e.g. ``"rel. diff of |Yc|"``, ``"ratio - 1"``, ``"abs. diff"``
     note: str = ""          #: required when the meshes differ
 
     def __post_init__(self):

@@ -1,7 +1,7 @@
 """The reproduction report: every quantitative claim of the paper, recomputed by fegran.
 
 ``fegran reproduce [--quick|--full] [--out results/]`` runs a list of
-:class:`Stage` s.  Each stage is a function of (settings, results of earlier
+:class:`~fegran.reproduce.cache.Stage` s.  Each stage is a function of (settings, results of earlier
 stages) returning a JSON-able dict.  The dict is cached in
 ``OUT/cache/<stage>.json`` together with a hash of the settings it depends on,
 so a second call reuses completed stages and an interrupted run resumes
@@ -433,7 +433,7 @@ def stage_fig2_compare(ctx: Context) -> dict:
     model's unknown is the density nt = 1/z (P1) with its loss and mass lumped (vertex rule), the steady
     solver's is z (P1) with quadrature; so their thresholds differ by O(h^2) and each is measured:
     the steady solver's is the continuation's pitchfork on that mesh, the time-dependent one's is where
-    the growth rate of |Yc| (``growth_rate``) changes sign, from two short probe runs on the same mesh at
+    the growth rate of ``|Yc|`` (``growth_rate``) changes sign, from two short probe runs on the same mesh at
     ``Delta_bif (1 -+ PROBE_OFFSET)`` (:func:`time_dependent_threshold`).
     """
     import json as _json
