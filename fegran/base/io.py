@@ -135,7 +135,7 @@ def write_state(path: PathLike, problem, t: float = 0.0, functions: Optional[lis
     """Write z, n = 1/z, T and psi of ``problem`` on the physical box to ``path`` (.xdmf + .h5).
 
     ``problem`` needs ``mesh``, ``z``, ``delta``, ``comm`` and ``fields()``
-    (name -> function of nodal z, see :meth:`SteadyProblem.fields`).  P2
+    (name -> function of nodal z, see :meth:`~fegran.steady.problem.SteadyProblem.fields`).  P2
     fields are written at the mesh vertices (interpolated to P1): the XDMF
     writer of dolfinx >= 0.6 accepts only the mesh's own degree, and ParaView
     draws linear cells anyway.  Values below close packing (only possible

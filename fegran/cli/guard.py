@@ -183,7 +183,7 @@ def _first_existing(p: Path) -> Path:
 
 
 def check_out_dir(name: str, path) -> Optional[Path]:
-    """Raise :class:`ParameterError` unless ``path`` is (or can be made) a writable directory.
+    """Raise :class:`~fegran.base.errors.ParameterError` unless ``path`` is (or can be made) a writable directory.
 
     Nothing is created.  ``None`` passes (no output requested).
     """

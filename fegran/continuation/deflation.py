@@ -40,7 +40,7 @@ s = 1`` (defcon's).
 
 A converged SNES iterate is accepted only if it is a solution of ``F`` (the
 undeflated SNES test) *and* at distance (D3) above ``same_tol`` from every
-known state; otherwise :class:`ConvergenceError` (near a known root ``F`` is
+known state; otherwise :class:`~fegran.base.errors.ConvergenceError` (near a known root ``F`` is
 small too, and SNES's absolute test can fire before deflation pushes away).
 """
 from __future__ import annotations
@@ -113,7 +113,7 @@ class DeflationOperator:
 
 
 class DeflatedSolver:
-    """The bordered SNES of :class:`SteadySolver` with the deflation (D1)-(D2) of the known states.
+    """The bordered SNES of :class:`~fegran.steady.solver.SteadySolver` with the deflation (D1)-(D2) of the known states.
 
     ``weights``: lumped mass of the owned z dofs (the norm D3); ``same_tol``:
     a converged state closer than this (D3) to a known one is rejected.

@@ -2,11 +2,11 @@ r"""The bifurcation diagram in Delta: the strip, every pitchfork on it, and the 
 
 :func:`bifurcation_diagram` runs the engines that exist, in order:
 
-1. the strip branch by pseudo-arclength (:meth:`DeltaContinuation.strip_branch`,
+1. the strip branch by pseudo-arclength (:meth:`~fegran.continuation.driver.DeltaContinuation.strip_branch`,
    quasi-static stability at every point);
 2. every pitchfork ``m = 1, 2, ...`` in the window (:mod:`fegran.continuation.pitchforks`:
    the 1D prediction ``m pi/k_c`` confirmed by the 2D crossing of lateral mode m);
-3. branch switching at each (:meth:`DeltaContinuation.switch_branch`): amplitude
+3. branch switching at each (:meth:`~fegran.continuation.driver.DeltaContinuation.switch_branch`): amplitude
    steps in the lateral amplitude ``A_m`` of (A3m)
    (:func:`~fegran.continuation.pitchforks.lateral_amplitude_scalar`) from
    ``strip + a phi_m``, then pseudo-arclength (A1) to ``delta_stop``, folds
@@ -24,7 +24,7 @@ r"""The bifurcation diagram in Delta: the strip, every pitchfork on it, and the 
 
 Every point carries ``extra = {"A1": ..., "A2": ..., ...}``, the lateral
 amplitudes of the state (the diagram's y-axis), through
-:attr:`DeltaContinuation.point_hooks`.
+``DeltaContinuation.point_hooks``.
 """
 from __future__ import annotations
 

@@ -47,7 +47,7 @@ The pitchfork on the strip branch is located where the lowest odd eigenvalue
 of the linearised problem (:mod:`fegran.steady.stability`, psi metric: the 2D
 version of F130, ``sigma = sigma_1D + (pi/Delta)^2`` on the strip) changes
 sign: a Brent root search in Delta with a Newton solve of the strip at each
-trial value (bordered by the odd mode, (A4) of :class:`SymmetryEquation`,
+trial value (bordered by the odd mode, (A4) of :class:`~fegran.continuation.equations.SymmetryEquation`,
 because the Newton matrix becomes singular there).  The zero of that
 eigenvalue is the singular point of the Newton matrix itself, so
 ``delta_bif`` is the discrete pitchfork.  Compare with ``Delta_c = pi/k_c``
@@ -103,7 +103,7 @@ class DeltaContinuation:
     problem
         The steady problem; its state is overwritten.
     preset, options
-        Linear solver preset and PETSc options of :class:`SteadySolver`.
+        Linear solver preset and PETSc options of :class:`~fegran.steady.solver.SteadySolver`.
     ds, ds_min, ds_max
         Initial, smallest and largest arclength step in the norm (A2).
     max_delta_step

@@ -16,7 +16,7 @@ from fegran.continuation.records import State
 
 # --------------------------------------------------------------------------- the extra equations
 class ArclengthEquation:
-    """Equation (A1) for Delta as a :class:`BorderScalar`: ``<t, x - x0>_W = ds``."""
+    """Equation (A1) for Delta as a :class:`~fegran.steady.solver.BorderScalar`: ``<t, x - x0>_W = ds``."""
 
     def __init__(self, problem, weights: np.ndarray, w_lam: float, w_delta: float = 1.0):
         self.problem = problem

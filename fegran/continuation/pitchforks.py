@@ -118,7 +118,7 @@ class LateralPitchfork:
     seconds: float
     newton_iterations: List[int] = field(default_factory=list)
     state: Optional[State] = field(default=None, repr=False)
-    mode: Optional[np.ndarray] = field(default=None, repr=False)   #: owned z-part, max |.| = 1
+    mode: Optional[np.ndarray] = field(default=None, repr=False)   #: owned z-part, ``max |.| = 1``
 
     @property
     def rel_error(self) -> float:

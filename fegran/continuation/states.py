@@ -15,6 +15,7 @@ Starting guesses:
    signs, the amplitudes ``amplitudes``: ``j`` islands' worth of lateral
    structure, at the walls (``A < 0`` puts density at eta = 0 for odd j) or
    between them;
+
 and, right after the strip, any states passed in (``extra``: points of
 continuation branches, or the states found at a nearby Delta, :meth:`StateSearch.seeds`).
 

@@ -112,7 +112,7 @@ class SteadyProblem:
     ----------
     L, f, delta
         The paper's three parameters: ``L`` (already in the CR set's scaling,
-        see :meth:`CRSet.convert_L`), the area fraction ``f`` (F60) and the
+        see :meth:`~fegran.constitutive.relations.CRSet.convert_L`), the area fraction ``f`` (F60) and the
         aspect ratio ``Delta = L_y/L_x``.
     crs
         Constitutive relations (:func:`fegran.constitutive.relations.get_crs`); the
@@ -125,7 +125,7 @@ class SteadyProblem:
         Lagrange degree of z (1 or 2).
     mesh
         Optional mesh of the reference square ``[0,1]^2`` to use instead of
-        :func:`graded_box` (e.g. a gmsh mesh from ``meshes/``, read with
+        :func:`~fegran.base.mesh.graded_box` (e.g. a gmsh mesh from ``meshes/``, read with
         :func:`fegran.base.io.read_mesh`); ``nx, ny, beta`` are then ignored.
     quadrature_degree
         Quadrature degree of every form (default ``2*degree + 2``).  UFL's
@@ -262,7 +262,7 @@ class SteadyProblem:
             \begin{pmatrix} \partial_z R & \partial_\lambda R \\ \partial_z G & 0 \end{pmatrix},
             \qquad G(z;\mu) = \mu\,\Big(\frac{1}{\Delta}\int z^{-1}\,dx\,dy - f\Big).   (F60)
 
-        The residual is the same UFL expression as :attr:`residual_ufl`
+        The residual is the same UFL expression as ``residual_ufl``
         (one definition, with the Function in place of the Constant).
         Returns ``(lam, L, a)``: the Function, the compiled residual blocks
         ``[R, G]`` and the Jacobian blocks ``[[J_zz, J_zlam], [J_lamz, None]]``.

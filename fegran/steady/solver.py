@@ -46,7 +46,7 @@ Design (why this one):
 * **The multiplier as a real space** (``multiplier="real"``).  Where the
   stack has a real function space (dolfinx >= 0.9 with scifem), ``lam`` can
   instead be a Function on it and dolfinx assembles the whole block system
-  (:class:`RealSpaceSystem`, :meth:`SteadyProblem.real_space_forms`).  Same
+  (:class:`RealSpaceSystem`, :meth:`~fegran.steady.problem.SteadyProblem.real_space_forms`).  Same
   layout per rank, same SNES, same presets; a test shows both give the same
   state to 1e-10.  The bordered system stays the default: it exists on every
   stack and carries continuation's extra scalars (README: measured costs).
@@ -62,7 +62,7 @@ history.  The problem's fields are reset to that finite iterate; no NaN
 field is ever returned or written.
 
 Extension for continuation: :class:`BorderedSystem` takes a list of
-:class:`BorderScalar` s; a pseudo-arclength driver appends the continuation
+:class:`~fegran.steady.solver.BorderScalar` s; a pseudo-arclength driver appends the continuation
 parameter (column ``dR/dDelta`` from :func:`fegran.steady.problem.diff_form`, row
 the tangent) without touching the assembly code.
 """
@@ -121,7 +121,7 @@ class BorderedAMG:
     bound-constrained SNES the operator is the reduced matrix of the
     inactive set; the scalars are never bounded, and their rows are found
     in it from SNES's inactive index set.  ``solver`` (set by
-    :class:`SteadySolver`) gives the scalars' global indices and the SNES.
+    :class:`~fegran.steady.solver.SteadySolver`) gives the scalars' global indices and the SNES.
     """
 
     def __init__(self) -> None:
@@ -415,10 +415,10 @@ class RealSpaceSystem:
 
     The same interface as :class:`BorderedSystem` (``x``, ``F``, ``A``, ``n``,
     ``state_to_vec``, ``vec_to_state``, ``residual``, ``jacobian``), built on
-    :meth:`SteadyProblem.real_space_forms`: one block vector whose owned part
+    :meth:`~fegran.steady.problem.SteadyProblem.real_space_forms`: one block vector whose owned part
     on each rank is ``[z owned, lam owned]`` (the single lam dof lives on one
     rank), exactly the layout the bordered system has, so the bounds, the
-    presets and the failure handling of :class:`SteadySolver` are shared.
+    presets and the failure handling of :class:`~fegran.steady.solver.SteadySolver` are shared.
     Only the multiplier is supported (continuation's extra scalars need the
     bordered system).
     """
@@ -663,7 +663,7 @@ class SteadySolver:
     def solve(self, failure_name: str = "failed_iterate") -> SolveResult:
         """Newton from the problem's current state; on success the problem holds the solution.
 
-        Raises :class:`ConvergenceError` (with residual history and the path of
+        Raises :class:`~fegran.base.errors.ConvergenceError` (with residual history and the path of
         the saved last finite iterate) when SNES does not converge.
         """
         sysm = self.system

@@ -210,11 +210,11 @@ class StripFESolver:
               rtol: float = 1e-11, max_it: int = 40) -> FEStripState:
         """Newton for ``(z_h, lam)`` at ``(L, f)``.
 
-        ``initial``: a :class:`StripState` (any method, any mesh), ``"shooting"``
+        ``initial``: a :class:`~fegran.strip.shooting.StripState` (any method, any mesh), ``"shooting"``
         (default: :func:`fegran.strip.shooting.shoot` at the same ``(L, f)``) or
-        ``"guess"`` (:meth:`_set_simple_guess`, damped Newton).  Converged when
+        ``"guess"`` (``_set_simple_guess``, damped Newton).  Converged when
         the relative Newton step in ``z`` and ``lam`` is below ``rtol``.
-        Raises :class:`ConvergenceError` (never returns an unconverged state).
+        Raises :class:`~fegran.base.errors.ConvergenceError` (never returns an unconverged state).
         """
         crs = self.crs
         L = require_positive("L", L)

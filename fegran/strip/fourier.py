@@ -123,7 +123,7 @@ def _int_F(crs: CRSet, za: np.ndarray, zb: np.ndarray) -> np.ndarray:
 def advance_z(crs: CRSet, z: np.ndarray, dpsi: np.ndarray, tol: float = 1e-15) -> np.ndarray:
     """``z_new`` with ``psi(z_new) = psi(z) + dpsi`` (Newton on ``∫_z^{z_new} F = dpsi``).
 
-    Raises :class:`ConvergenceError` if the iterate would reach close packing
+    Raises :class:`~fegran.base.errors.ConvergenceError` if the iterate would reach close packing
     ``z <= 1`` (the CRs' bound; the solver says when it binds).
     """
     z = np.asarray(z, dtype=float)
@@ -362,7 +362,7 @@ class FourierGalerkin:
         return out
 
     def psi_consistency(self, sol: FGSolution) -> float:
-        """max |psi(z_grid) - synthesis(Phi)| / max|psi|: the carried z against a fresh psi(z)."""
+        """``max |psi(z_grid) - synthesis(Phi)| / max |psi|``: the carried z against a fresh psi(z)."""
         psi_g = sol.Phi @ self.Cm.T
         return float(np.max(np.abs(self.crs.psi(sol.z) - psi_g)) / np.max(np.abs(psi_g)))
 

@@ -10,7 +10,7 @@ Two independent methods:
 * :func:`shoot` -- initial-value integration from x = 0 (DOP853, rtol 1e-12)
   with the mass integral carried as a third unknown, and a Brent root search on
   ``log(z0 - 1)`` so that ``∫ 1/Z = f``.
-* :func:`solve_strip_fe` -- dolfinx finite elements on an interval graded
+* :func:`~fegran.strip.fe.solve_strip_fe` -- dolfinx finite elements on an interval graded
   toward x = 0, unknowns ``z`` and the multiplier ``lam`` (docs/model.md), Newton
   (module :mod:`fegran.strip.fe`).
 
@@ -109,7 +109,7 @@ def f_max(L: float, crs: Optional[CRSet] = None) -> float:
 
 
 def check_f(L: float, f: float, crs: CRSet) -> float:
-    """Validate ``0 < f < f_max(L)``; raises :class:`ParameterError` naming the range."""
+    """Validate ``0 < f < f_max(L)``; raises :class:`~fegran.base.errors.ParameterError` naming the range."""
     fm = f_max(L, crs)
     f = float(f)
     if not (0.0 < f < fm):

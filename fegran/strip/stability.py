@@ -23,7 +23,7 @@ Finite elements: the symmetric generalised eigenproblem (GHEP)
 
 on the graded 1D mesh, solved by SLEPc with shift-and-invert at a target
 ``tau`` that is a *proven lower bound* of the spectrum (see
-:func:`_spectrum_lower_bound`), so the eigenvalues nearest the target are the
+``_spectrum_lower_bound``), so the eigenvalues nearest the target are the
 smallest ones.
 
 One API, three independent methods: :func:`sigma_min` (and
@@ -364,7 +364,7 @@ def sigma_min(L: float, f: float, crs: Optional[CRSet] = None, method: str = "fe
 
     ``state``: the strip state to linearise about (``fe`` and ``shooting``;
     default :func:`~fegran.strip.shooting.shoot`).  Always a finite float; raises
-    :class:`ParameterError` for bad input and :class:`ConvergenceError` when
+    :class:`~fegran.base.errors.ParameterError` for bad input and :class:`~fegran.base.errors.ConvergenceError` when
     the method fails.
     """
     return sigma_with_noise(L, f, crs, method=method, state=state, **opts)[0]
@@ -418,7 +418,7 @@ def instability_interval(L: float, crs: Optional[CRSet] = None, n_scan: int = 24
     3. from the most negative sample walk out to the first samples with
        ``sigma_min >= 0``; Brent's method refines ``f1`` and ``f2`` there.
 
-    Raises :class:`ConvergenceError` if the walk reaches the end of the scan
+    Raises :class:`~fegran.base.errors.ConvergenceError` if the walk reaches the end of the scan
     (``f1`` below ``1e-4 f_max``, where ``sigma_min`` is at round-off level)
     or if a second, separate unstable interval is found.
     """

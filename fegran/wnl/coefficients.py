@@ -267,7 +267,7 @@ def wnl_coefficients(L: float, f: float, crs: Optional[CRSet] = None, method: st
     """C, B, k_c, Delta_c, f_1 and the bifurcation type at (L, f) (``L`` is the set's own coefficient).
 
     ``method="ivp"`` (route a) or ``"chebyshev"`` (route b, ``n_x`` intervals).
-    Raises :class:`ParameterError` outside the instability interval.
+    Raises :class:`~fegran.base.errors.ParameterError` outside the instability interval.
     """
     crs = crs or get_crs()
     L = require_positive("L", L)
@@ -349,7 +349,7 @@ def sign_change_points(L: float, crs: Optional[CRSet] = None, n: int = 21, metho
 
 def require_interval(L: float, crs: CRSet, n_x: int = N_X_DEFAULT) -> Tuple[float, float]:
     """The instability interval by collocation (:func:`fegran.strip.stability.instability_interval`);
-    :class:`ParameterError` on ``L`` when there is none (no WNL curve exists)."""
+    :class:`~fegran.base.errors.ParameterError` on ``L`` when there is none (no WNL curve exists)."""
     iv = instability_interval(L, crs, method="chebyshev", n_x=n_x)
     if iv is None:
         raise ParameterError("L", L, f"large enough for an instability interval ({crs.name} CRs; none found)")

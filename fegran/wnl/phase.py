@@ -151,7 +151,7 @@ def phase_point(L_paper: float, s: PhaseSettings) -> dict:
 
 
 def region(rec: dict, f: float) -> str:
-    """The region of ``f`` at the record's ``L``: one of :data:`REGIONS`."""
+    """The region of ``f`` at the record's ``L``: one of ``REGIONS``."""
     if f >= rec["f_max"]:
         return "infeasible"
     if rec["f1"] is None or not (rec["f1"] < f < rec["f2"]):
@@ -231,7 +231,7 @@ def compute_diagram(s: PhaseSettings, cache_dir: Optional[Path] = None, comm=Non
 
     ``cache_dir``: one record per point, reused when its key matches (resume).
     The other ranks return ``None``.  The points are taken largest ``L`` first
-    (the cost grows with ``L``) by whichever rank is free (:class:`_Counter`).
+    (the cost grows with ``L``) by whichever rank is free (``_Counter``).
     """
     from mpi4py import MPI
 
