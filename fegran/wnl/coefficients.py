@@ -83,9 +83,9 @@ class WNLResult:
     yc_coefficient: Optional[float]   #: 2/(pi^2 B^(1/2)) when B > 0, else None (MT420)
     bifurcation: str          #: "supercritical" (C > 0) or "subcritical" (C < 0)
     lam: float                #: lam = ∫Q/H(Z(1))
-    mu2: float                #: second-order change of lam per |A|^2 (W9)
-    phi0_at_0: float          #: phi_0(0) per |A|^2
-    phi2_at_0: float          #: phi_2(0) per |A|^2
+    mu2: float                #: second-order change of lam per ``|A|^2`` (W9)
+    phi0_at_0: float          #: phi_0(0) per ``|A|^2``
+    phi2_at_0: float          #: phi_2(0) per ``|A|^2``
     Y_at_1: float             #: Y(1)
     int_Y2: float             #: ∫ Y^2 dx
     check: float              #: route check: Robin residual of Y (ivp) / null-space ratio (chebyshev)
