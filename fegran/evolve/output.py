@@ -18,6 +18,7 @@ from fegran.base.atomic import atomic_path
 from fegran.base.jsonutil import dumps, write_text_atomic
 
 
+#: the columns of a run's time series (one row per accepted step; ``series.csv``)
 SERIES_KEYS = ["step", "t", "dt", "Yc", "n_clusters", "z_min", "mass", "rate", "newton_its"]
 
 
