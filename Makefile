@@ -12,7 +12,8 @@ DEBIAN   := $(shell . /etc/os-release 2>/dev/null && echo $$VERSION_ID)
 # server) VTK aborts at the first render.
 APT_PKGS := python3-dolfinx-real python3-petsc4py-real python3-slepc4py-real \
             python3-mpi4py python3-meshio python3-scipy python3-matplotlib \
-            python3-sympy python3-venv python3-pip openmpi-bin libegl1 libegl-mesa0
+            python3-sympy python3-venv python3-pip openmpi-bin libegl1 libegl-mesa0 \
+            python3-sphinx python3-myst-parser furo
 ifeq ($(DEBIAN),12)
 # Debian 12's numpy is 1.24: pip must never replace it (petsc4py is built against it;
 # numpy 2 from PyPI ends in "numpy.dtype size changed").
@@ -37,7 +38,7 @@ export MPLBACKEND := Agg
 export OMP_NUM_THREADS := 1
 export OPENBLAS_NUM_THREADS := 1
 
-.PHONY: setup apt demo test test-slow test-mpi bench clean test-debian12 test-debian13
+.PHONY: setup apt demo test test-slow test-mpi bench docs clean test-debian12 test-debian13
 setup: apt $(VENV)/.stamp
 
 # Idempotent: installs only the Debian packages that are missing.
@@ -71,8 +72,14 @@ test-slow: setup
 test-debian12 test-debian13:
 	bash .ci/other-debian.sh $(subst test-debian,,$@) test
 
+# The documentation: Sphinx from Debian (MyST for the Markdown pages, furo), every demo run with
+# --tiny for its page's figures; -n -W: a stale cross-reference or any warning fails the build.
+docs: setup
+	$(PY) -m sphinx -n -W --keep-going -b html -q docs docs/_build/html
+	@echo "docs: docs/_build/html/index.html"
+
 bench: setup
 	@for b in demos/benchmarks/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
 
 clean:
-	rm -rf $(VENV) results .pytest_cache
+	rm -rf $(VENV) results .pytest_cache docs/_build docs/demos

@@ -177,7 +177,7 @@ say(f"fields written to {xdmf} (+ .h5, XDMF) and {vtk} (VTK{', one piece per ran
 # -
 
 # The figure: rank 0 reads the VTK file back with pyvista and draws its
-# `n` array ({py:func}`density_png` takes the pyvista grid).
+# `n` array ({py:func}`~fegran.figures.fields.density_png` takes the pyvista grid).
 
 # +
 png = vtk_info = None

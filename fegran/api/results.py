@@ -3,7 +3,7 @@
 Results with fields write them: :class:`SteadyResult`, :class:`BranchResult` (the end state of
 each branch), :class:`StateSetResult` (each state) and :class:`EvolveRun` (the final state of a
 run) have ``to_xdmf(path)`` and ``to_vtk(path)``; an :class:`EvolveRun` keeps its time series in
-memory (:attr:`EvolveRun.series`), also without an output directory.
+memory (:attr:`~fegran.api.EvolveRun.series`), also without an output directory.
 """
 from __future__ import annotations
 

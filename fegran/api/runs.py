@@ -1,4 +1,4 @@
-"""The time-dependent steps of the study: one run (:func:`evolve`) and the cluster selection over runs.
+"""The time-dependent steps of the study: one run (:func:`~fegran.api.evolve`) and the cluster selection over runs.
 
 As in :mod:`fegran.api.onedim`: :class:`~fegran.api.parameters.Parameters` in the paper's ``L``,
 every argument checked before anything is built, a result whose ``as_dict()`` is the command's
@@ -73,7 +73,7 @@ def evolve(p: Parameters, t_end: Optional[float] = None, until_steady: bool = Fa
     ``until_steady``: stop when the density's relative rate of change stays below ``steady_tol`` for
     three steps (``t_max`` caps the time).  ``init_mode=M``: the strip plus its lateral eigenmode
     ``cos(M pi y/Delta)`` instead of noise; the answer gets the mode's fitted rate.  The time series
-    stays in memory (:attr:`EvolveRun.series`); with ``out``: ``series.csv``/``.json``,
+    stays in memory (:attr:`~fegran.api.EvolveRun.series`); with ``out``: ``series.csv``/``.json``,
     ``density.xdmf`` and ``density.pvd`` (``vtk``) of the snapshots, their PNGs (``png``),
     ``clusters.png``, ``checkpoint/`` (``resume`` continues from it) and ``result.json``.  A Newton
     failure raises :class:`~fegran.base.errors.ConvergenceError` (its ``result``: the failure's

@@ -155,7 +155,7 @@ def configure_logging(verbose: bool = False) -> None:
 
     fegran logs through the ``"fegran"`` logger only: progress at INFO (rank 0
     only under mpirun: every rank computes the same diagnostics), debug with
-    ``-v``.  The JIT's compiler lines are silent unless ``-v`` (:class:`_QuietRoot`).
+    ``-v``.  The JIT's compiler lines are silent unless ``-v`` (``_QuietRoot``).
     """
     global _HANDLER
     if _HANDLER is None:
