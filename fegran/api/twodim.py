@@ -59,8 +59,7 @@ def steady(p: Parameters, nx: int = 64, ny: int = 32, degree: int = 1, beta: flo
     to ``out``).  ``fegran steady``.
     """
     from fegran.base.io import read_mesh, state_functions, vtk_path, write_json, write_state, write_vtk
-    from fegran.steady.problem import SteadyProblem
-    from fegran.steady.solver import SteadySolver, check_multiplier
+    from fegran.steady import SteadyProblem, SteadySolver, check_multiplier
 
     t0 = time.perf_counter()
     f, delta = p.need_f(), p.need_delta()
@@ -158,7 +157,7 @@ def continuation(p: Parameters, delta_stop: float, nx: int = 48, ny: int = 16, d
     """
     from fegran.continuation.driver import DeltaContinuation
     from fegran.base.io import remove_vtk, state_functions, write_json, write_state, write_vtk
-    from fegran.steady.problem import SteadyProblem
+    from fegran.steady import SteadyProblem
     from fegran.strip.stability import solve_stability
 
     t0 = time.perf_counter()
@@ -263,7 +262,7 @@ def states(p: Parameters, nx: int = 16, ny: int = 16, degree: int = 1, beta: flo
     """
     from fegran.base.io import state_functions, write_json, write_state, write_vtk
     from fegran.continuation.states import StateSearch
-    from fegran.steady.problem import SteadyProblem
+    from fegran.steady import SteadyProblem
 
     t0 = time.perf_counter()
     f, delta = p.need_f(), p.need_delta()

@@ -1,5 +1,8 @@
 """Layer 4: continuation in Delta through the symmetry-breaking pitchfork (A0-A4).
 
+``L`` in this package is the CR set's own coefficient (``crs.convert_L(L_paper)``, which is
+:attr:`fegran.api.Parameters.L_crs`); the top-level API (:mod:`fegran.api`) takes the paper's ``L``.
+
 * :mod:`~fegran.continuation.records` -- ``State`` (x = (z, lam, Delta)), ``BranchPoint``, ``Branch``,
   ``Pitchfork``, ``ContinuationResult``; ``wall_clusters``
 * :mod:`~fegran.continuation.equations` -- the extra rows of the bordered system: (A1)-(A2), (A4)

@@ -1,5 +1,8 @@
 """Layer 5: the time-dependent hydrodynamics (theta scheme, adaptive steps, checkpoints).
 
+``L`` in this package is the CR set's own coefficient (``crs.convert_L(L_paper)``, which is
+:attr:`fegran.api.Parameters.L_crs`); the top-level API (:mod:`fegran.api`) takes the paper's ``L``.
+
 * :mod:`~fegran.evolve.config` -- ``EvolveConfig``: the parameters of a run, validated
 * :mod:`~fegran.evolve.model` -- ``Evolution``: the model, its forms and one theta step (SNES)
 * :mod:`~fegran.evolve.control` -- step control, rejection and the steady test

@@ -1,15 +1,18 @@
 """Layer 3: 2D steady states: the forms, the bordered Newton solver, the linear stability.
 
+``L`` in this package is the CR set's own coefficient (``crs.convert_L(L_paper)``, which is
+:attr:`fegran.api.Parameters.L_crs`); the top-level API (:mod:`fegran.api`) takes the paper's ``L``.
+
 * :mod:`~fegran.steady.problem` -- ``SteadyProblem``: the forms of (energy2), (F30)-(F60)
 * :mod:`~fegran.steady.solver` -- ``SteadySolver``: bordered SNES, ``BorderedAMG`` (``-fegran_pc_type python``)
 * :mod:`~fegran.steady.stability` -- ``LinearStability``: the quasi-static stability pencil
 """
 from fegran.steady.problem import (SteadyProblem, Parameter, diff_form, critical_mode_shape)
-from fegran.steady.solver import (PRESETS, MULTIPLIERS, SteadySolver, SolveResult, BorderedAMG, BorderScalar, BorderedSystem, attach_border_pc, amplitude_scalar, multiplier_scalar)
+from fegran.steady.solver import (PRESETS, MULTIPLIERS, check_multiplier, SteadySolver, SolveResult, BorderedAMG, BorderScalar, BorderedSystem, attach_border_pc, amplitude_scalar, multiplier_scalar)
 from fegran.steady.stability import (LinearStability, Spectrum, strip_lateral_sigma)
 
 __all__ = ["SteadyProblem", "Parameter", "diff_form", "critical_mode_shape", "PRESETS",
-           "MULTIPLIERS", "SteadySolver", "SolveResult", "BorderedAMG", "BorderScalar",
+           "MULTIPLIERS", "check_multiplier", "SteadySolver", "SolveResult", "BorderedAMG", "BorderScalar",
            "BorderedSystem", "attach_border_pc", "amplitude_scalar", "multiplier_scalar",
            "LinearStability", "Spectrum", "strip_lateral_sigma"]
 

@@ -1,5 +1,8 @@
 """Layer 2: the 1D strip state and its marginal stability.
 
+``L`` in this package is the CR set's own coefficient (``crs.convert_L(L_paper)``, which is
+:attr:`fegran.api.Parameters.L_crs`); the top-level API (:mod:`fegran.api`) takes the paper's ``L``.
+
 * :mod:`~fegran.strip.shooting` -- the strip state Z(x) by shooting (``shoot``)
 * :mod:`~fegran.strip.fe` -- the same state by dolfinx finite elements (``solve_strip_fe``)
 * :mod:`~fegran.strip.fourier` -- Chebyshev collocation and the Fourier-Galerkin check (FG1-FG4)

@@ -118,7 +118,7 @@ def check_f(L: float, f: float, crs: CRSet) -> float:
 
 
 def shoot(L: float, f: float, crs: Optional[CRSet] = None, n_out: int = 401) -> StripState:
-    """The strip state by shooting on ``z0 = Z(0)`` (see module docstring)."""
+    """The strip state by shooting on ``z0 = Z(0)`` (see module docstring); ``L``: the set's own coefficient."""
     crs = crs or get_crs()
     L = require_positive("L", L)
     f = check_f(L, f, crs)
