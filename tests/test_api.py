@@ -76,9 +76,9 @@ CASES = {
                  lambda: fegran.continuation(fegran.Parameters(f=0.03, delta=0.8), delta_stop=0.95, nx=8, ny=4,
                                              max_steps=3, out="out")),
     "states": (["states", "--f", "0.03", "--delta", "1", "--nx", "6", "--ny", "6", "--max-per-guess", "1",
-                "--amplitudes", "0.1", "--out", "out"],
+                "--amplitudes", "0.1", "--j-max", "1", "--out", "out"],
                lambda: fegran.states(fegran.Parameters(f=0.03, delta=1.0), nx=6, ny=6, max_per_guess=1,
-                                     amplitudes=[0.1], out="out")),
+                                     amplitudes=[0.1], j_max=1, out="out")),
     "evolve": (["evolve", "--f", "0.03", "--delta", "1", "--nx", "4", "--t-end", "0.2", "--out", "out",
                 "--no-progress"],
                lambda: fegran.evolve(fegran.Parameters(f=0.03, delta=1.0), t_end=0.2, nx=4, out="out")),
@@ -133,12 +133,16 @@ def test_a_jr_box_is_the_command_lines_box():
     ({"L": -1.0, "f": 0.03}, ["strip", "--L", "-1", "--f", "0.03"]),
     ({"f": 0.03, "delta": 1e4}, ["steady", "--f", "0.03", "--delta", "1e4"]),
 ])
-def test_parameter_errors_in_the_command_lines_words(kwargs, argv, tmp_path):
+def test_parameter_errors_in_the_command_lines_words(kwargs, argv, capsys):
+    """The API's error is the line the command prints (``fegran.cli.main``, the ``fegran`` script's function)."""
+    from fegran.cli import main
+
     with pytest.raises(fegran.ParameterError) as e:
         fegran.Parameters(**kwargs)
-    p = subprocess.run([sys.executable, "-m", "fegran", *argv], capture_output=True, text=True, cwd=str(tmp_path))
-    assert p.returncode == 2
-    assert f"fegran {argv[0]}: error: {e.value}" in p.stderr.splitlines()
+    with pytest.raises(SystemExit) as ex:
+        main(argv)
+    assert ex.value.code == 2
+    assert f"fegran {argv[0]}: error: {e.value}" in capsys.readouterr().err.splitlines()
 
 
 def test_a_step_refuses_an_option_before_computing():
