@@ -25,7 +25,7 @@ WORK = Path(os.environ.get("FEGRAN_JSON_WORK", str(STORE / "work")))
 
 #: keys that hold measured times or where and when a run happened: dropped before comparing
 TIMING_KEYS = {"seconds", "_seconds", "wall_time", "wall", "wall_this_call", "steps_per_second", "date",
-               "host", "seconds_checks", "seconds_total", "time_per_step", "seconds_per_step", "elapsed"}
+               "host", "seconds_checks", "seconds_total", "timings", "wall_seconds", "time_per_step", "seconds_per_step", "elapsed"}
 
 W = str(WORK)
 #: name -> argv after ``fegran`` (all with --json; small meshes: the machine is shared)
