@@ -84,7 +84,7 @@ def test_report_section_rows_and_cached_runs(tiny_stage):
     import time
 
     from fegran.reproduce.inertial import report_lines, results
-    from fegran.reproduce.report import comparison_rows
+    from fegran.reproduce.comparison import comparison_rows
 
     ctx, res = tiny_stage
     text = "\n".join(report_lines(res))

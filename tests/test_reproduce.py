@@ -5,8 +5,9 @@ import math
 import pytest
 
 import fegran.reproduce as rp
-import fegran.reproduce.stages as stages
-from fegran.reproduce.report import Comparison, Side, comparison_rows
+from fegran.reproduce.cases import cases
+from fegran.reproduce.comparison import Comparison, Side, comparison_rows
+from fegran.reproduce.fig2_compare import growth_rate, steady_on_mesh, threshold_from_rates, time_dependent_threshold
 
 TINY = {"curve_n": 8, "cells": 80, "nx": 16, "ny": 8, "evolve_nx": 8, "evolve_t_end": 10.0, "coarsen_nx": 6,
         "coarsen_t_end": 10.0, "coarsen_snap": 0, "probe_t_end": 400.0}
@@ -110,13 +111,13 @@ def test_time_dependent_threshold_against_steady_pitchfork(tiny_report, tmp_path
         d_bif, d_c = row["steady"]["delta_bif"], row["delta_c_evolve"]
         assert d_bif is not None and d_c == pytest.approx(d_bif, rel=0.06)     # 8 cells in x
     # convergence of the gap, Grossman f*, the mesh of Delta = 1.3 at nx = 8 and 16 (same aspect ratio)
-    case = next(c for c in stages._cases(rp.Context(tmp_path, "tiny", dict(TINY), res)) if c["key"] == "grossman_fstar")
+    case = next(c for c in cases(rp.Context(tmp_path, "tiny", dict(TINY), res)) if c["key"] == "grossman_fstar")
     ctx = rp.Context(tmp_path, "tiny", dict(TINY), res)
     gaps = []
     for nx in (8, 16):
         ny = math.ceil(nx * 1.3)
-        st = stages._steady_on_mesh(case, 1.3, nx, ny)
-        th = stages.time_dependent_threshold(ctx, case, nx, ny, st["delta_bif"], 400.0)
+        st = steady_on_mesh(case, 1.3, nx, ny)
+        th = time_dependent_threshold(ctx, case, nx, ny, st["delta_bif"], 400.0)
         gaps.append(th["delta_c"] / st["delta_bif"] - 1.0)
     assert gaps[0] > 0 and 2.5 < gaps[0] / gaps[1] < 6.0, gaps
 
@@ -129,11 +130,11 @@ def test_growth_rate_recovers_a_backward_euler_mode():
     for dt in [0.1 * 1.5 ** k for k in range(25)]:
         t.append(t[-1] + dt)
         y.append(y[-1] / (1.0 - sigma * dt))
-    g = stages.growth_rate({"t": t, "Yc": y})
+    g = growth_rate({"t": t, "Yc": y})
     assert g["sigma"] == pytest.approx(sigma, rel=1e-9)
-    dc, how = stages.threshold_from_rates([(1.0, -0.02), (1.1, 0.02), (2.0, 0.5)], near=1.05)
+    dc, how = threshold_from_rates([(1.0, -0.02), (1.1, 0.02), (2.0, 0.5)], near=1.05)
     assert dc == pytest.approx(1.05) and how == "interpolated"
-    dc, how = stages.threshold_from_rates([(1.0, -0.04), (1.1, -0.02), (2.0, None)], near=1.05)
+    dc, how = threshold_from_rates([(1.0, -0.04), (1.1, -0.02), (2.0, None)], near=1.05)
     assert dc == pytest.approx(1.2) and how == "extrapolated"
 
 

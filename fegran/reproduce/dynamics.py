@@ -1,56 +1,41 @@
-"""Reproduction stage "dynamics": the dispersion relation of the strip and critical slowing down.
+"""Stage ``dynamics``: the strip's dispersion relation and critical slowing down (docs/dispersion.md).
 
-Issue 11, sections 1 and 3, at the Grossman point ``L = 12500``, ``f = 0.030``
-(fegran's matched-unstable strip; at the paper's f = 0.0378 the strip is
-stable with these CRs, see the report's known gap):
-
-* ``sigma(k)`` of :class:`fegran.evolve.dispersion.Dispersion`; its zero ``k_c`` against the
-  shooting ``k_c`` of (F130)-(F150) on two meshes and after Richardson; ``k_c`` at
-  ``D = 1`` and ``D = 100``; the fastest admissible mode at Delta = 3, 5, 8;
-* ``sigma(D)`` at ``k = pi`` from 1e-3 to 1e8 and its ``D -> inf`` limit against the
-  quasi-static rate of :func:`fegran.steady.stability.spectrum` on the 2D strip;
-* fitted rates of evolve runs started on one mode (:func:`fegran.evolve.growth.mode_growth`)
-  against ``sigma(m pi/Delta)`` on the run's own x-mesh, an unstable and a stable mode at
-  ``f = 0.030`` and ``f = 0.020``;
-* critical slowing down: ``sigma`` of the mode ``m = 1`` against ``eps = Delta/Delta_c - 1``,
-  the slope ``c = d sigma/d eps`` at threshold, and fitted rates of evolve runs at a few eps.
-
-:func:`report_lines` is this stage's section of ``report.md``.
+At fegran's Grossman point (``L = 12500``, ``f = 0.030``; at the paper's f the strip is stable with
+these CRs, see the report's known gap): ``sigma(k)`` and its zero ``k_c`` against shooting, ``sigma(D)``
+and its quasi-static limit, fitted rates of evolve runs started on one mode, critical slowing down; the
+inertial model's part is :mod:`fegran.reproduce.inertial_dispersion`.  :func:`report_lines` is the
+stage's section of ``report.md``.
 """
 from __future__ import annotations
 
 import math
 import time
-from typing import Dict, List
+from typing import List
 
 import numpy as np
 
-from fegran.reproduce.inertial_dispersion import INERTIAL_KEYS, INERTIAL_SETTINGS
+from fegran.reproduce.cache import Context, Stage
 from fegran.reproduce.inertial_dispersion import report_lines as inertial_report_lines
 from fegran.reproduce.inertial_dispersion import stage_part as inertial_stage_part
+from fegran.reproduce.paper import F_STUDY, L_PAPER
 
-L_DYN = 12500.0
-F_DYN = 0.030
-
-#: settings of this stage (merged into fegran.reproduce.stages.SETTINGS)
-DYNAMICS_SETTINGS: Dict[str, Dict[str, object]] = {
+#: ``dyn_*``: the friction model's part; ``dyn_in_*``: the inertial model's (cells, taus, 2D run meshes)
+SETTINGS = {
     "quick": {"dyn_cells": (200, 400), "dyn_nx": 16, "dyn_eps": (-0.3, -0.15, 0.15, 0.3), "dyn_sd_ny": 24,
-              "dyn_qs_n": (16, 32)},
+              "dyn_qs_n": (16, 32),
+              "dyn_in_cells": 30, "dyn_in_taus": (1.0, 1e3, 1e4), "dyn_in_runs": ((16, 12),)},
     "full": {"dyn_cells": (400, 800), "dyn_nx": 24, "dyn_eps": (-0.4, -0.2, -0.1, 0.1, 0.2, 0.4), "dyn_sd_ny": 48,
-             "dyn_qs_n": (24, 48)},
+             "dyn_qs_n": (24, 48),
+             "dyn_in_cells": 200, "dyn_in_taus": (0.01, 0.1, 1.0, 10.0, 100.0, 1e3, 3e3, 1e4),
+             "dyn_in_runs": ((16, 12), (24, 18))},
 }
-DYNAMICS_KEYS = ["dyn_cells", "dyn_nx", "dyn_eps", "dyn_sd_ny", "dyn_qs_n"]
-# the inertial model's dispersion relation (issue 12), fegran.reproduce.inertial_dispersion
-for _mode, _s in INERTIAL_SETTINGS.items():
-    DYNAMICS_SETTINGS[_mode].update(_s)
-DYNAMICS_KEYS += INERTIAL_KEYS
 
 #: the mode runs of section 1: (f, Delta, m, ny); y-cells chosen so that the 2D run's y-error
 #: stays below 1 % (it is measured in docs/dispersion.md)
 MODE_RUNS = [(0.030, 2.0, 1, 12), (0.030, 1.0, 2, 32), (0.020, 4.0, 1, 24), (0.020, 1.0, 1, 8)]
 
 
-def stage_dynamics(ctx) -> dict:
+def stage_dynamics(ctx: Context) -> dict:
     from fegran.evolve import EvolveConfig
     from fegran.evolve.dispersion import Dispersion
     from fegran.evolve.growth import mode_growth
@@ -61,29 +46,29 @@ def stage_dynamics(ctx) -> dict:
     from fegran.strip.stability import sigma_min
 
     s = ctx.settings
-    out: dict = {"L": L_DYN, "f": F_DYN, "crs": "grossman"}
+    out: dict = {"L": L_PAPER, "f": F_STUDY, "crs": "grossman"}
     # -- k_c: dispersion zero crossing vs shooting ---------------------------------------------
     t0 = time.perf_counter()
-    k_shoot = math.sqrt(-sigma_min(L_DYN, F_DYN, method="shooting"))
+    k_shoot = math.sqrt(-sigma_min(L_PAPER, F_STUDY, method="shooting"))
     kcs, kmax = [], []
     for n in s["dyn_cells"]:
-        dn = Dispersion(L_DYN, F_DYN, cells=int(n))
+        dn = Dispersion(L_PAPER, F_STUDY, cells=int(n))
         kcs.append(dn.k_c())
         kmax.append(dn.k_max())
     rich = (4.0 * kcs[1] - kcs[0]) / 3.0
-    k_D100 = Dispersion(L_DYN, F_DYN, cells=int(s["dyn_cells"][0]), D=100.0).k_c()
+    k_D100 = Dispersion(L_PAPER, F_STUDY, cells=int(s["dyn_cells"][0]), D=100.0).k_c()
     out["k_c"] = {"shooting": k_shoot, "cells": list(s["dyn_cells"]), "dispersion": kcs, "richardson": rich,
                   "rel_err": [k / k_shoot - 1.0 for k in kcs], "rel_err_richardson": rich / k_shoot - 1.0,
                   "order": math.log2(abs(kcs[0] / k_shoot - 1.0) / abs(kcs[1] / k_shoot - 1.0)),
                   "D100": k_D100, "D100_vs_D1": k_D100 / kcs[0] - 1.0, "seconds": time.perf_counter() - t0,
                   "k_max": [x[0] for x in kmax], "sigma_max": [x[1] for x in kmax]}
     # -- the curve and the admissible modes --------------------------------------------------
-    d = Dispersion(L_DYN, F_DYN, cells=int(s["dyn_cells"][0]))
+    d = Dispersion(L_PAPER, F_STUDY, cells=int(s["dyn_cells"][0]))
     kc = kcs[0]
     ks = np.linspace(0.0, 1.5 * kc, 46)
     cv = d.curve(ks)
     k_m, s_m = d.k_max()
-    res = {"L": L_DYN, "f": F_DYN, "crs": "grossman", "D": 1.0, "cells": int(s["dyn_cells"][0]),
+    res = {"L": L_PAPER, "f": F_STUDY, "crs": "grossman", "D": 1.0, "cells": int(s["dyn_cells"][0]),
            "k": cv["k"].tolist(), "sigma": cv["sigma"].tolist(), "sigma_imag": cv["sigma_imag"].tolist(),
            "k_c": kc, "k_max": k_m, "sigma_max": s_m}
     md5 = d.modes(5.0)
@@ -104,11 +89,11 @@ def stage_dynamics(ctx) -> dict:
     # -- sigma(D) and the quasi-static limit -----------------------------------------------------
     Ds = [1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0, 1e3, 1e4, 1e5, 1e6, 1e8]
     cD = int(s["dyn_cells"][0])
-    sD = [Dispersion(L_DYN, F_DYN, cells=cD, D=D).sigma(math.pi).real for D in Ds]
+    sD = [Dispersion(L_PAPER, F_STUDY, cells=cD, D=D).sigma(math.pi).real for D in Ds]
     qs = []
     for n in s["dyn_qs_n"]:
         t1 = time.perf_counter()
-        p = SteadyProblem(L_DYN, F_DYN, 1.0, nx=int(n), ny=int(n))
+        p = SteadyProblem(L_PAPER, F_STUDY, 1.0, nx=int(n), ny=int(n))
         p.initial_guess()
         SteadySolver(p).solve()
         sp = spectrum(p)
@@ -122,13 +107,13 @@ def stage_dynamics(ctx) -> dict:
                       "D_star": [D * (sD[-1] / x - 1.0) for D, x in zip(Ds[:-1], sD[:-1])],
                       "D_star_from_limits": sD[-1] / (sD[0] / Ds[0])}
     out["sigma_D"]["png"] = str(sigma_D_png(Ds, sD, sD[0] / Ds[0], qs, qs_rich, ctx.fig("sigma_D_grossman_f0.030.png"),
-                                            f"growth rate of k = pi against the mobility D, Grossman, L = {L_DYN:g}, "
-                                            f"f = {F_DYN} ({cD} P1 cells)"))
+                                            f"growth rate of k = pi against the mobility D, Grossman, L = {L_PAPER:g}, "
+                                            f"f = {F_STUDY} ({cD} P1 cells)"))
     # -- evolve runs started on one mode -----------------------------------------------------------
     nx = int(s["dyn_nx"])
     runs = []
     for f, delta, m, ny in MODE_RUNS:
-        cfg = EvolveConfig(L=L_DYN, f=f, delta=delta, nx=nx, ny=ny, init_mode=m, init_amplitude=1e-3)
+        cfg = EvolveConfig(L=L_PAPER, f=f, delta=delta, nx=nx, ny=ny, init_mode=m, init_amplitude=1e-3)
         r = mode_growth(cfg, growth=1.0, dt_factor=0.01)
         runs.append({k: r[k] for k in ("f", "delta", "m", "k", "sigma", "sigma_fit", "rel_diff", "nx", "ny", "dt",
                                        "steps", "wall_time")})
@@ -140,13 +125,13 @@ def stage_dynamics(ctx) -> dict:
     h = 1e-4
     c_lin = (d.sigma(kc / (1.0 + h)).real - d.sigma(kc / (1.0 - h)).real) / (2 * h)
     # the 1D rate on the run's x-mesh: the runs' own threshold is that of their mesh
-    d_run = Dispersion(L_DYN, F_DYN, cells=nx)
+    d_run = Dispersion(L_PAPER, F_STUDY, cells=nx)
     kc_run = d_run.k_c()
     sd_runs = []
     ny_sd = int(s["dyn_sd_ny"])
     for e in s["dyn_eps"]:
         delta = (1.0 + e) * delta_c
-        cfg = EvolveConfig(L=L_DYN, f=F_DYN, delta=delta, nx=nx, ny=ny_sd, init_mode=1, init_amplitude=1e-3)
+        cfg = EvolveConfig(L=L_PAPER, f=F_STUDY, delta=delta, nx=nx, ny=ny_sd, init_mode=1, init_amplitude=1e-3)
         r = mode_growth(cfg, growth=1.0, dt_factor=0.01)
         sd_runs.append({"eps": e, "delta": delta, "sigma_fit": r["sigma_fit"], "sigma_run_mesh": r["sigma"],
                         "sigma_converged": d.sigma(kc / (1.0 + e)).real, "rel_diff": r["rel_diff"],
@@ -160,9 +145,9 @@ def stage_dynamics(ctx) -> dict:
                            "ratio_at_pm_0.025": [s_m / (-c_lin * e1), s_p / (c_lin * e1)],
                            "runs": sd_runs, "delta_c_run_mesh": math.pi / kc_run,
                            "png": str(slowing_down_png(eps, sig, sd_runs, c_lin, ctx.fig("slowing_down_grossman_f0.030.png"),
-                                                       f"critical slowing down of the mode m = 1, Grossman, L = {L_DYN:g}, "
-                                                       f"f = {F_DYN}: Delta_c = {delta_c:.5g}, c = {c_lin:.4g}"))}
-    out["inertial"] = inertial_stage_part(ctx, L_DYN, F_DYN)
+                                                       f"critical slowing down of the mode m = 1, Grossman, L = {L_PAPER:g}, "
+                                                       f"f = {F_STUDY}: Delta_c = {delta_c:.5g}, c = {c_lin:.4g}"))}
+    out["inertial"] = inertial_stage_part(ctx, L_PAPER, F_STUDY)
     return out
 
 
@@ -227,4 +212,7 @@ def report_lines(r: dict) -> List[str]:
     return L
 
 
-__all__ = ["DYNAMICS_SETTINGS", "DYNAMICS_KEYS", "stage_dynamics", "report_lines"]
+STAGE = Stage("dynamics", stage_dynamics, list(SETTINGS["quick"]),
+              title="Dispersion relation and critical slowing down")
+
+__all__ = ["SETTINGS", "STAGE", "stage_dynamics", "report_lines"]

@@ -1,26 +1,12 @@
-"""Reproduction stage "inertial": Fig. 4's coarsening run with the inertial model at several friction times.
+"""Stage ``inertial``: Fig. 4's coarsening run with the inertial model at several friction times tau.
 
-The paper's runs keep inertia (momentum with a model friction ``-n v/tau``, docs/evolve.md); fegran's
-default model is their friction-dominated limit.  Linear theory (:class:`fegran.evolve.dispersion.Dispersion`,
-``model="inertial"``) says inertia slows the lateral growth but keeps the fastest wavenumber, so the
-nucleated count should not change; the time scales, the coarsening and the transients may.  This stage
-tests that with time runs: for each case (Grossman CRs at the matched point f = 0.030; Jenkins-Richman CRs
-at the paper's f = 0.0378, where the JR strip is unstable) it runs the *same* seeds on the *same* mesh with
-the friction model and with the inertial model at each ``tau`` of the settings, through
-:class:`fegran.evolve.selection.SelectionStudy` (one study per model and tau; its run statistics
-unchanged), and compares
-
-* the nucleated cluster count and the time to a single cluster with the friction model's (same seeds),
-* the final state (``|Yc|``: the steady states of both models are the same, ``v = 0``),
-* the count with the paper's "of the order of Delta/Delta_c" and with the fastest admissible mode of
-  each model's dispersion relation (``sigma_max``, ``k_max`` per tau beside it),
-* the time scales with the paper's Fig. 4 (snapshots at scaled times 650 ... 7000): the paper's text
-  does not define its time unit, so its times cannot be converted to fegran's (the heat-diffusion time
-  ``t_0``); only ratios are compared (the last snapshot, one corner island, over the first, the
-  nucleated clusters: 7000/650).
-
-Runs live in ``OUT/inertial/<case>_<model>/`` (each resumable from its checkpoint, a finished one read
-back), so an interrupted ``--full`` continues where it stopped.  :func:`report_lines` is the section.
+For each case (Grossman CRs at f = 0.030; Jenkins-Richman CRs at the paper's f, where the JR strip is
+unstable) the *same* seeds on the *same* mesh run with the friction model and with the inertial model at
+each ``tau`` of the settings, through :class:`fegran.evolve.selection.SelectionStudy`; the rows compare
+the nucleated count, the time to a single cluster and the final state with the friction model's, the
+count with the paper's Delta/Delta_c and with each model's fastest admissible mode, and the time ratios
+with the paper's Fig. 4 (its time unit is not given: ratios only).  Runs live in
+``OUT/inertial/<case>_<model>/``, each resumable from its checkpoint.  :func:`report_lines` is the section.
 """
 from __future__ import annotations
 
@@ -29,13 +15,12 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
-from fegran.reproduce.cache import Context
+from fegran.reproduce.cache import Context, Stage
+from fegran.reproduce.comparison import Comparison, Side, comparison_table, fmt
+from fegran.reproduce.paper import F_PAPER, F_STUDY, L_PAPER, PAPER_T_FIRST, PAPER_T_LAST
 
-#: the paper's Fig. 4 snapshot times ("scaled times"; unit not given in its text): first (A) and last (E)
-PAPER_T_FIRST, PAPER_T_LAST = 650.0, 7000.0
-
-#: settings of this stage (merged into fegran.reproduce.stages.SETTINGS); ``t_end`` caps every run
-INERTIAL_SETTINGS: Dict[str, Dict[str, object]] = {
+#: ``t_end`` caps every run
+SETTINGS: Dict[str, Dict[str, object]] = {
     # quick: the mechanics of the comparison only (coarse mesh, capped runs: counts, not the single-cluster time)
     "quick": {"inertial": {"delta": 5.0, "nx": 6, "seeds": 2, "taus": [1.0, 100.0, 1000.0], "t_end": 3e4,
                            "jr": False, "disp_cells": 200}},
@@ -45,26 +30,21 @@ INERTIAL_SETTINGS: Dict[str, Dict[str, object]] = {
     "full": {"inertial": {"delta": 5.0, "nx": 8, "seeds": 2, "taus": [1.0, 100.0, 1000.0], "t_end": 3e6,
                           "jr": True, "jr_seeds": 4, "disp_cells": 200, "refine": {"nx": 12, "seeds": 1, "taus": [1000.0]}}},
 }
-INERTIAL_KEYS = ["inertial"]
-
-F_GROSSMAN = 0.030
 
 
 def cases(settings: dict) -> List[dict]:
     """``{key, crs, f, label, nx, seeds, taus}`` of each case of the settings: Grossman at f = 0.030, JR at the
     paper's f (``jr``), and the mesh check (``refine``: Grossman on a finer mesh, fewer seeds and taus)."""
-    from fegran.reproduce.stages import F_PAPER
-
     s = settings["inertial"]
     base = {"nx": int(s["nx"]), "seeds": int(s["seeds"]), "taus": [float(t) for t in s["taus"]]}
-    out = [{"key": "grossman", "crs": "grossman", "f": F_GROSSMAN, "label": f"Grossman CRs, f = {F_GROSSMAN:g}", **base}]
+    out = [{"key": "grossman", "crs": "grossman", "f": F_STUDY, "label": f"Grossman CRs, f = {F_STUDY:g}", **base}]
     if s.get("jr"):
         out.append({"key": "jr", "crs": "jr", "f": F_PAPER, "label": f"JR CRs, paper's f = {F_PAPER:g}",
                     **{**base, "seeds": int(s.get("jr_seeds", base["seeds"]))}})
     ref = s.get("refine")
     if ref:
-        out.append({"key": "grossman_refine", "crs": "grossman", "f": F_GROSSMAN, "refines": "grossman",
-                    "label": f"Grossman CRs, f = {F_GROSSMAN:g}, mesh check nx = {int(ref['nx'])}",
+        out.append({"key": "grossman_refine", "crs": "grossman", "f": F_STUDY, "refines": "grossman",
+                    "label": f"Grossman CRs, f = {F_STUDY:g}, mesh check nx = {int(ref['nx'])}",
                     "nx": int(ref["nx"]), "seeds": int(ref["seeds"]), "taus": [float(t) for t in ref["taus"]]})
     return out
 
@@ -91,7 +71,6 @@ def study(settings: dict, case: dict, m: dict):
     """The :class:`~fegran.evolve.selection.SelectionStudy` of one case and model (same seeds and mesh for all)."""
     from fegran.constitutive.relations import get_crs
     from fegran.evolve.selection import SelectionStudy
-    from fegran.reproduce.stages import L_PAPER
 
     s = settings["inertial"]
     crs = get_crs(case["crs"])
@@ -158,10 +137,6 @@ def _mean(xs) -> Optional[float]:
     return float(np.mean(v)) if v else None
 
 
-def _g(x, spec=".3g") -> str:
-    return "–" if x is None else format(x, spec)
-
-
 def _final(r: dict) -> str:
     if r.get("failed"):
         what = "steps collapsed" if "collapsed" in r["failed"] else "Newton failed"
@@ -173,11 +148,9 @@ def _final(r: dict) -> str:
     return f"{r['n_clusters_final']} cl., Yc {r['Yc_final']:+.4f} at t = {r['t_final']:.3g}"
 
 
-def comparisons(res: dict) -> List:
+def comparisons(res: dict) -> List[Comparison]:
     """Rows: each inertial tau against the friction model (same seeds, same mesh), and the counts and
     time ratios against the paper's estimates."""
-    from fegran.reproduce.report import Comparison, Side
-
     rows = []
     for c in (res.get("cases") or {}).values():
         ref = c["rows"][0]
@@ -225,7 +198,7 @@ def comparisons(res: dict) -> List:
                     rows.append(Comparison("final single cluster, mean abs Yc", Side(meth, pm, f"{ya:.6f}"),
                                            Side(fr, pm, f"{yb:.6f}"), ya / yb - 1.0, "rel. diff"))
             if n is not None:
-                rows.append(Comparison(f"mean nucleated count vs the paper's Delta/Delta_c",
+                rows.append(Comparison("mean nucleated count vs the paper's Delta/Delta_c",
                                        Side(meth, mesh, f"{n:.2f}"),
                                        Side("paper's estimate Delta/Delta_c, Delta_c from fegran.strip.stability",
                                             f"1D P2 FE, {c['cells']} cells", f"{c['delta_over_delta_c']:.2f}"),
@@ -243,10 +216,8 @@ def comparisons(res: dict) -> List:
     return rows
 
 
-def mesh_check(res: dict) -> List:
+def mesh_check(res: dict) -> List[Comparison]:
     """Rows: each run of a ``refine`` case against the same model and seed on the main case's mesh."""
-    from fegran.reproduce.report import Comparison, Side
-
     rows = []
     cs = res.get("cases") or {}
     for c in cs.values():
@@ -281,8 +252,6 @@ def mesh_check(res: dict) -> List:
 
 def report_lines(res: Optional[dict]) -> List[str]:
     """The section: per case a table of counts and times per model/tau and seed, then the comparison rows."""
-    from fegran.reproduce.report import comparison_table
-
     if not res:
         return []
     lines = ["", f"## Inertia: Fig. 4's run (Delta = {res['delta']:g}) with the inertial model at several tau", "",
@@ -309,10 +278,10 @@ def report_lines(res: Optional[dict]) -> List[str]:
             lines.append(
                 f"| {row['label']} | {row['sigma_max']:.4g} ({row['k_max']:.4g}) | m = {p['m_fastest']}: "
                 f"{cl[0] if cl[0] == cl[1] else f'{min(cl)}-{max(cl)}'} | {len(rr)} | "
-                f"{', '.join('?' if n is None else str(n) for n in pd['n_nucleated'])} | {_g(pd['mean'], '.2f')} | "
+                f"{', '.join('?' if n is None else str(n) for n in pd['n_nucleated'])} | {fmt(pd['mean'], '.2f')} | "
                 f"{', '.join('?' if r['n_at_dense'] is None else str(r['n_at_dense']) for r in rr)} | "
-                f"{', '.join(_g(r['t_nucleated']) for r in rr)} | "
-                f"{', '.join('not by the cap' if r['t_single'] is None else _g(r['t_single']) for r in rr)} | "
+                f"{', '.join(fmt(r['t_nucleated'], '.3g') for r in rr)} | "
+                f"{', '.join('not by the cap' if r['t_single'] is None else fmt(r['t_single'], '.3g') for r in rr)} | "
                 f"{'; '.join(_final(r) for r in rr)} | {', '.join(str(r['steps']) for r in rr)} | "
                 f"{(f'{min(walls):.0f}-{max(walls):.0f}' if walls else '–')} |")
         walls = [r["wall_time"] for row in c["rows"] for r in row["runs"] if r.get("wall_time") is not None]
@@ -324,5 +293,7 @@ def report_lines(res: Optional[dict]) -> List[str]:
     return lines
 
 
-__all__ = ["stage_inertial", "report_lines", "comparisons", "mesh_check", "folder", "INERTIAL_SETTINGS", "INERTIAL_KEYS", "study", "cases",
-           "models"]
+STAGE = Stage("inertial", stage_inertial, ["inertial"], title="Inertia: Fig. 4's run at several tau")
+
+__all__ = ["SETTINGS", "STAGE", "stage_inertial", "results", "report_lines", "comparisons", "mesh_check", "folder",
+           "study", "cases", "models"]

@@ -1,35 +1,20 @@
-"""Part of the reproduction stage "dynamics": the inertial model's dispersion relation (issue 12).
+"""The inertial model's part of stage ``dynamics``: its dispersion relation against tau (docs/dispersion.md, section 8).
 
-At the Grossman point of the stage (``L = 12500``, ``f = 0.030``, ``D = 1``):
-
-* :func:`fegran.evolve.dispersion.tau_scan`: ``k_c``, ``k_max``, ``sigma_max`` and the rates of the
-  admissible modes ``m pi/Delta`` at ``Delta = 5`` for each friction time ``tau``, beside the friction
-  model (the ``tau -> 0`` limit), and the figure of them against ``tau``;
-* the rate at the friction model's ``k_max`` from the inertial pencil against the fixed point
-  ``sigma = sigma_friction(k; D/(1 + eps sigma))`` of the friction pencil
-  (:func:`fegran.evolve.dispersion.sigma_reduced_mobility`) on the same mesh;
-* verification (c): fitted rates of 2D inertial runs started on one eigenmode
-  (:func:`fegran.evolve.growth.mode_growth`) against the inertial dispersion relation on their x-mesh.
-
-:func:`stage_part` is called by :func:`fegran.reproduce.dynamics.stage_dynamics`, :func:`report_lines`
-by its section of ``report.md``.
+At the stage's Grossman point (``L = 12500``, ``f = 0.030``, ``D = 1``): the tau scan of
+:func:`fegran.evolve.dispersion.tau_scan`, the inertial rate against the fixed point of the friction pencil
+(:func:`fegran.evolve.dispersion.sigma_reduced_mobility`), and fitted rates of 2D inertial runs started on
+one eigenmode (:func:`fegran.evolve.growth.mode_growth`).  Its settings (``dyn_in_*``) are the stage's.
 """
 from __future__ import annotations
 
 import time
-from typing import Dict, List
+from typing import List
 
-#: settings of this part (merged into the dynamics stage's settings and cache key)
-INERTIAL_SETTINGS: Dict[str, Dict[str, object]] = {
-    "quick": {"dyn_in_cells": 30, "dyn_in_taus": (1.0, 1e3, 1e4), "dyn_in_runs": ((16, 12),)},
-    "full": {"dyn_in_cells": 200, "dyn_in_taus": (0.01, 0.1, 1.0, 10.0, 100.0, 1e3, 3e3, 1e4),
-             "dyn_in_runs": ((16, 12), (24, 18))},
-}
-INERTIAL_KEYS = ["dyn_in_cells", "dyn_in_taus", "dyn_in_runs"]
+from fegran.reproduce.comparison import Comparison, Side, comparison_table
 
-#: the estimate the issue states (strip at L = 12500, f = 0.030, D = 1): sigma_max at tau -> 0, 1e3, 1e4
-ISSUE_ESTIMATE = {0.0: 3.03e-4, 1e3: 2.44e-4, 1e4: 1.31e-4}
-#: the run of verification (c): Delta = 2, mode m = 1 (unstable), tau = 1e3
+#: an independent linear estimate of sigma_max at this point, quoted to 3 digits: at tau -> 0, 1e3, 1e4
+LINEAR_ESTIMATE = {0.0: 3.03e-4, 1e3: 2.44e-4, 1e4: 1.31e-4}
+#: the 2D run started on one eigenmode: Delta = 2, mode m = 1 (unstable), tau = 1e3
 RUN_DELTA, RUN_M, RUN_TAU = 2.0, 1, 1e3
 
 
@@ -68,9 +53,7 @@ def stage_part(ctx, L: float, f: float) -> dict:
 
 
 def comparisons(part: dict) -> list:
-    """The part's rows of ``report.md`` (:class:`fegran.reproduce.report.Comparison`)."""
-    from fegran.reproduce.report import Comparison, Side
-
+    """The part's rows of ``report.md``."""
     sc = part["scan"]
     fr, mesh = sc["friction"], f"{sc['cells']} P1 cells (1D)"
     rows = []
@@ -81,7 +64,7 @@ def comparisons(part: dict) -> list:
         rows.append(Comparison(f"k_max, tau = {r['tau']:g}", Side("inertial dispersion", mesh, f"{r['k_max']:.6g}"),
                                Side("friction dispersion (tau -> 0)", mesh, f"{fr['k_max']:.6g}"),
                                r["k_max"] / fr["k_max"] - 1.0, "ratio - 1"))
-        est = ISSUE_ESTIMATE.get(r["tau"])
+        est = LINEAR_ESTIMATE.get(r["tau"])
         if est is not None:
             rows.append(Comparison(f"sigma_max, tau = {r['tau']:g}", Side("inertial dispersion", mesh,
                                                                           f"{r['sigma_max']:.5g}"),
@@ -89,11 +72,11 @@ def comparisons(part: dict) -> list:
                                    r["sigma_max"] / est - 1.0, "ratio - 1",
                                    note="the estimate is quoted to 3 digits; its mesh is not stated"))
     rows.append(Comparison("sigma_max, friction model", Side("friction dispersion", mesh, f"{fr['sigma_max']:.5g}"),
-                           Side("issue 12's linear estimate", "not stated", f"{ISSUE_ESTIMATE[0.0]:.3g}"),
-                           fr["sigma_max"] / ISSUE_ESTIMATE[0.0] - 1.0, "ratio - 1",
+                           Side("issue 12's linear estimate", "not stated", f"{LINEAR_ESTIMATE[0.0]:.3g}"),
+                           fr["sigma_max"] / LINEAR_ESTIMATE[0.0] - 1.0, "ratio - 1",
                            note="the estimate is quoted to 3 digits; its mesh is not stated"))
     for x in part["fixed_point"]:
-        rows.append(Comparison(f"sigma(k = {x['k']:.4g}), tau = {x['tau']:g}",
+        rows.append(Comparison(f"sigma(k = {x['k']:.4g}), tau = {x['tau']:g} (verification c)",
                                Side("inertial pencil (SLEPc)", mesh, f"{x['inertial']:.8g}"),
                                Side("friction pencil at D/(1 + eps sigma), fixed point", mesh, f"{x['fixed_point']:.8g}"),
                                x["rel_diff"], "rel. diff", note="differ by the DG0 projection of k dP: O(h^2)"))
@@ -112,8 +95,6 @@ def report_lines(part) -> List[str]:
     """The part's lines in the dynamics section of ``report.md`` (empty when it has not run)."""
     if not part:
         return []
-    from fegran.reproduce.report import comparison_table
-
     sc = part["scan"]
     lines = ["", "### Inertia (issue 12): the inertial model's dispersion relation against tau", "",
              f"Friction time tau in units of t_0 (docs/evolve.md), D = 1; {sc['cells']} P1 cells; figure "
@@ -133,4 +114,4 @@ def report_lines(part) -> List[str]:
     return lines
 
 
-__all__ = ["INERTIAL_SETTINGS", "INERTIAL_KEYS", "stage_part", "comparisons", "report_lines"]
+__all__ = ["LINEAR_ESTIMATE", "stage_part", "comparisons", "report_lines"]

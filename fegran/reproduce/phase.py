@@ -1,4 +1,4 @@
-"""The reproduce stage ``phase`` (issue 11 section 4): the (L, f) phase diagram for both CR sets, and its report rows.
+"""Stage ``phase``: the (L, f) phase diagram for both CR sets (docs/phase.md), and its report rows.
 
 ``--quick``: a coarse diagram (``phase_nL`` L values, ``phase_nf`` f samples);
 ``--full``: the default one of ``fegran phase-diagram`` (30 L values, nf = 24).
@@ -14,7 +14,11 @@ from __future__ import annotations
 
 from typing import List
 
-from fegran.reproduce.cache import Context
+from fegran.reproduce.cache import Context, Stage
+from fegran.reproduce.comparison import fmt
+
+#: L values and f samples of the diagrams
+SETTINGS = {"quick": {"phase_nL": 3, "phase_nf": 8}, "full": {"phase_nL": 30, "phase_nf": 24}}
 
 
 def stage_phase(ctx: Context) -> dict:
@@ -47,10 +51,6 @@ def stage_phase(ctx: Context) -> dict:
     return out
 
 
-def _g(v, spec=".4g") -> str:
-    return "–" if v is None else format(v, spec)
-
-
 def report_section(res: dict) -> List[str]:
     """Markdown rows for the report: the phase diagram against the paper's claims, per CR set."""
     if not res:
@@ -72,13 +72,13 @@ def report_section(res: dict) -> List[str]:
         lines.append(f"| point (L, f) = (1.25e4, 0.0378) | unstable, supercritical, Delta_c ≈ 1.28 | {name} | "
                      f"region: {_region(rec, 0.0378)} | – |")
         lines.append(f"| supercritical interior of (f1, f2) at L = 1.25e4 | yes | {name} | "
-                     f"(f1, f2) = ({_g(rec['f1'])}, {_g(rec['f2'])}); supercritical {sup} | "
-                     f"B zeros vs `wnl` stage (n = {_g(r['curve_n'], 'd') if r['curve_n'] else '–'}+1 vs "
-                     f"nf = {s['nf']}): max rel. diff {_g(c['B_zeros_max_rel_diff'], '.1e')} |")
+                     f"(f1, f2) = ({fmt(rec['f1'])}, {fmt(rec['f2'])}); supercritical {sup} | "
+                     f"B zeros vs `wnl` stage (n = {fmt(r['curve_n'], 'd') if r['curve_n'] else '–'}+1 vs "
+                     f"nf = {s['nf']}): max rel. diff {fmt(c['B_zeros_max_rel_diff'], '.1e')} |")
         lines.append(f"| subcritical near f1 and f2 at L = 1.25e4 | yes | {name} | subcritical {sub} | – |")
         lines.append(f"| matched f* (Delta_c = 1.28) | – | {name} | "
                      f"{', '.join(f'{x:.6g}' for x in c['f_star_phase']) or 'none'} | vs `marginal` stage (FE, "
-                     f"{r['cells_marginal']} cells): max rel. diff {_g(c['f_star_max_rel_diff'], '.1e')} |")
+                     f"{r['cells_marginal']} cells): max rel. diff {fmt(c['f_star_max_rel_diff'], '.1e')} |")
         lines.append(f"| over L in [{s['L_min']:g}, {s['L_max']:g}] ({s['nL']} values) | – | {name} | "
                      f"stable at every f: {len(r['L_stable_everywhere'])} L values; unstable but no supercritical "
                      f"f: {', '.join(f'{x:.3g}' for x in r['L_without_supercritical']) or 'none'} | "
@@ -92,4 +92,7 @@ def _region(rec: dict, f: float) -> str:
     return region(rec, f)
 
 
-__all__ = ["stage_phase", "report_section"]
+STAGE = Stage("phase", stage_phase, ["phase_nL", "phase_nf"], needs=["marginal", "wnl"],
+              title="The (L, f) phase diagram")
+
+__all__ = ["SETTINGS", "STAGE", "stage_phase", "report_section"]

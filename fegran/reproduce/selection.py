@@ -1,4 +1,4 @@
-"""The cluster-selection stage of the reproduction report (issue 11, section 2) and its report section.
+"""Stage ``selection``: cluster selection over (Delta, seed) (docs/selection.md), and its report section.
 
 At L = 1.25e4, f = 0.030 (Grossman CRs; Delta_c = 0.841) the study of
 :mod:`fegran.evolve.selection` runs every ``(Delta, seed)`` of the settings'
@@ -14,9 +14,16 @@ from typing import List
 
 import numpy as np
 
-from fegran.reproduce.cache import Context
+from fegran.reproduce.cache import Context, Stage
+from fegran.reproduce.paper import F_PAPER, F_STUDY, L_PAPER
 
-F_SELECT = 0.030
+#: the main study's Deltas, seeds and mesh; ``full`` adds a mesh check, JR and a variant
+SETTINGS = {
+    "quick": {"select": {"deltas": [3.0], "seeds": 3, "nx": 12}},
+    "full": {"select": {"deltas": [3.0, 5.0, 8.0], "seeds": 6, "nx": 12, "refine_deltas": [3.0, 5.0], "refine_seeds": 3,
+                        "refine_nx": 24, "jr_delta": 5.0, "t_end": 3e6,
+                        "variants": {"var_noise": {"deltas": [5.0], "params": {"noise": 0.05}}}}},
+}
 
 
 def studies(settings: dict) -> List[tuple]:
@@ -25,16 +32,15 @@ def studies(settings: dict) -> List[tuple]:
     paper's f) and the ``var_*`` variants (other noise or D)."""
     from fegran.constitutive.relations import get_crs
     from fegran.evolve.selection import SelectionStudy
-    from fegran.reproduce.stages import F_PAPER, L_PAPER
 
     s = dict(settings["select"])
-    todo = [("main", "grossman", F_SELECT, s["deltas"], s["seeds"], s["nx"], {})]
+    todo = [("main", "grossman", F_STUDY, s["deltas"], s["seeds"], s["nx"], {})]
     if s.get("refine_nx"):
-        todo.append(("refine", "grossman", F_SELECT, s["refine_deltas"], s["refine_seeds"], s["refine_nx"], {}))
+        todo.append(("refine", "grossman", F_STUDY, s["refine_deltas"], s["refine_seeds"], s["refine_nx"], {}))
     if s.get("jr_delta"):
         todo.append(("jr", "jr", F_PAPER, [s["jr_delta"]], s["seeds"], s["nx"], {}))
     for key, var in (s.get("variants") or {}).items():
-        todo.append((key, "grossman", F_SELECT, var["deltas"], s["seeds"], s["nx"], dict(var["params"])))
+        todo.append((key, "grossman", F_STUDY, var["deltas"], s["seeds"], s["nx"], dict(var["params"])))
     out = []
     for key, crs_name, f, deltas, seeds, nx, kw in todo:
         crs = get_crs(crs_name)
@@ -79,7 +85,7 @@ def stage_selection(ctx: Context) -> dict:
     main = out["main"]
     same_case = [main] + [v for k, v in out.items() if k != "main" and k != "jr"]
     out["png"] = selection_png(same_case, ctx.fig("selection_counts.png"), main["delta_c"], main["predictions"],
-                               title=f"clusters after the first stage: Grossman CRs, L = 1.25e4, f = {F_SELECT}")
+                               title=f"clusters after the first stage: Grossman CRs, L = 1.25e4, f = {F_STUDY}")
     if "jr" in out:
         jr = out["jr"]
         out["png_jr"] = selection_png([jr], ctx.fig("selection_counts_jr.png"), jr["delta_c"], jr["predictions"],
@@ -161,3 +167,8 @@ def report_lines(res: dict) -> List[str]:
     if res.get("main", {}).get("predictions_missing"):
         lines += ["", f"Prediction not computed: {res['main']['predictions_missing']}."]
     return lines + [""]
+
+
+STAGE = Stage("selection", stage_selection, ["select", "cells"], title="Cluster selection over (Delta, seed)")
+
+__all__ = ["SETTINGS", "STAGE", "studies", "stage_selection", "report_lines"]

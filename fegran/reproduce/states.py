@@ -16,18 +16,24 @@ stage tests it with steady states and their spectra:
   ones are exactly the corner-island mirror pair; ``full`` also repeats Delta = 3
   on a refined mesh (seeded by the coarse mesh's states there, interpolated).
 
-Settings: ``SETTINGS[mode]["states"]`` of :mod:`fegran.reproduce.stages`.
+Settings: ``SETTINGS[mode]["states"]`` below.
 """
 from __future__ import annotations
 
 import time
 from typing import Dict, List
 
-from fegran.reproduce.cache import Context
+from fegran.reproduce.cache import Context, Stage
+from fegran.reproduce.paper import F_PAPER, F_STUDY, L_PAPER
 
-F_STUDY = 0.030            #: supercritical Grossman point (Delta_c = 0.841)
-L_STUDY = 12500.0
-F_JR = 0.0378              #: the paper's f, JR CRs (unstable there, Delta_c = 1.19)
+#: the diagram's mesh and last Delta, the deflation points and meshes
+SETTINGS = {
+    "quick": {"states": {"diagram_nx": 12, "diagram_ny": 12, "diagram_delta": 2.0, "nx": 12, "ny_per": 4.0,
+                         "deltas": [2.0], "jr_deltas": [], "refined": None, "refined_delta": None}},
+    "full": {"states": {"diagram_nx": 16, "diagram_ny": 18, "diagram_delta": 3.0, "nx": 16, "ny_per": 6.0,
+                        "deltas": [2.0, 3.0, 5.0], "jr_deltas": [2.0, 3.0], "refined": [24, 9.0],
+                        "refined_delta": 3.0}},
+}
 
 
 def _search(L: float, f: float, crs, delta: float, nx: int, ny_per: float, seeds=None) -> dict:
@@ -57,14 +63,14 @@ def stage_states(ctx: Context) -> dict:
     from fegran.steady.problem import SteadyProblem
 
     if not ctx.settings.get("states"):
-        raise ValueError(f"setting 'states' missing in mode {ctx.mode!r} (see SETTINGS in fegran.reproduce.stages)")
+        raise ValueError(f"setting 'states' missing in mode {ctx.mode!r} (see SETTINGS in fegran.reproduce.states)")
     cfg: Dict[str, object] = dict(ctx.settings["states"])
     nx, ny_per = int(cfg["nx"]), float(cfg["ny_per"])
     g = get_crs("grossman")
     out: dict = {"settings": cfg, "points": []}
     t0 = time.perf_counter()
     dstop = float(cfg["diagram_delta"])
-    p = SteadyProblem(L_STUDY, F_STUDY, 0.5, crs=g, nx=int(cfg["diagram_nx"]), ny=int(cfg["diagram_ny"]))
+    p = SteadyProblem(L_PAPER, F_STUDY, 0.5, crs=g, nx=int(cfg["diagram_nx"]), ny=int(cfg["diagram_ny"]))
     dia = bifurcation_diagram(p, 0.5, dstop).as_dict()
     out["diagram"] = {k: dia[k] for k in ("delta_c_1d", "pitchforks", "stability_changes", "seconds", "timings",
                                           "mirrored")}
@@ -78,8 +84,8 @@ def stage_states(ctx: Context) -> dict:
     found = {}
     overlay: List[dict] = []
     for delta in cfg["deltas"]:
-        r, res, _ = _search(L_STUDY, F_STUDY, g, float(delta), nx, ny_per, seeds=prev)
-        r["label"] = f"Grossman, L = {L_STUDY:g}, f = {F_STUDY}"
+        r, res, _ = _search(L_PAPER, F_STUDY, g, float(delta), nx, ny_per, seeds=prev)
+        r["label"] = f"Grossman, L = {L_PAPER:g}, f = {F_STUDY}"
         prev = found[float(delta)] = res
         out["points"].append(r)
         if float(delta) <= dstop:
@@ -88,18 +94,18 @@ def stage_states(ctx: Context) -> dict:
         nxr, nyr = cfg["refined"]
         d = float(cfg["refined_delta"])
         # seeded by the coarse mesh's states at the same Delta (interpolated), plus the usual guesses
-        r, _, _ = _search(L_STUDY, F_STUDY, g, d, int(nxr), float(nyr), seeds=found.get(d))
-        r["label"] = f"Grossman, L = {L_STUDY:g}, f = {F_STUDY} (refined mesh)"
+        r, _, _ = _search(L_PAPER, F_STUDY, g, d, int(nxr), float(nyr), seeds=found.get(d))
+        r["label"] = f"Grossman, L = {L_PAPER:g}, f = {F_STUDY} (refined mesh)"
         out["points"].append(r)
     jr = get_crs("jr")
-    Ljr = jr.convert_L(L_STUDY)
+    Ljr = jr.convert_L(L_PAPER)
     prev = None
     for delta in cfg["jr_deltas"]:
-        r, res, _ = _search(Ljr, F_JR, jr, float(delta), nx, ny_per, seeds=prev)
-        r["label"] = f"JR, L = {L_STUDY:g} (JR {Ljr:.5g}), f = {F_JR}"
+        r, res, _ = _search(Ljr, F_PAPER, jr, float(delta), nx, ny_per, seeds=prev)
+        r["label"] = f"JR, L = {L_PAPER:g} (JR {Ljr:.5g}), f = {F_PAPER}"
         prev = res
         out["points"].append(r)
-    title = (f"L = {L_STUDY:g} (Grossman), f = {F_STUDY}: every branch, P1 {cfg['diagram_nx']}x{cfg['diagram_ny']}"
+    title = (f"L = {L_PAPER:g} (Grossman), f = {F_STUDY}: every branch, P1 {cfg['diagram_nx']}x{cfg['diagram_ny']}"
              f"; deflation P1 {nx} x {ny_per:g}/unit")
     out["png"] = str(diagram_png(dia, ctx.fig("states_diagram.png"), states=overlay, title=title))
     out["seconds"] = time.perf_counter() - t0
@@ -138,3 +144,8 @@ def report_section(res: dict) -> List[str]:
               f". Stability changes without a fold: {len(d['stability_changes'])}. "
               f"Diagram wall time {d['seconds']:.0f} s.", ""]
     return lines
+
+
+STAGE = Stage("states", stage_states, ["states"], title="Every steady state, all branches, the selection claim")
+
+__all__ = ["SETTINGS", "STAGE", "stage_states", "report_section"]
