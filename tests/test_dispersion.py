@@ -248,12 +248,12 @@ def test_reproduce_stage_dynamics(tmp_path):
     assert "## Linear dynamics of the strip" in report
     assert_png(res["png_dispersion"], colours=[(0.122, 0.467, 0.706)])
     assert_png(sd["png"])
-    # the inertial part (issue 12): k_c independent of tau, the fixed point of the friction pencil, the 2D run
+    # the inertial part: k_c independent of tau, the fixed point of the friction pencil, the 2D run
     inr = res["inertial"]
     assert all(abs(r["k_c"] / inr["scan"]["friction"]["k_c"] - 1.0) < 1e-9 for r in inr["scan"]["rows"])
     assert all(abs(x["rel_diff"]) < 1e-3 for x in inr["fixed_point"])
     assert all(abs(x["rel_diff"]) < 0.02 for x in inr["runs"])
-    assert "### Inertia (issue 12)" in report
+    assert "### Inertia: the inertial model's dispersion relation" in report
     assert_png(inr["scan"]["png"], colours=[(0.122, 0.467, 0.706)])
 
 

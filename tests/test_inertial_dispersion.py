@@ -6,7 +6,7 @@
 * k_c does not depend on tau (sigma = 0 leaves no inertia in the momentum row);
 * SLEPc's leading rates against a dense QZ of the inertial pencil;
 * the DG0 block layout of the 2D run's mass flux that Evolution._set_mode_state assumes, against UFL;
-* verification (c) of issue 12: the fitted rate of a 2D inertial run started on one eigenmode against the
+* the fitted rate of a 2D inertial run started on one eigenmode against the
   inertial dispersion relation on the run's x-mesh (tau = 1000, where inertia changes sigma by ~20 %).
 """
 from __future__ import annotations

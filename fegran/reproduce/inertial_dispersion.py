@@ -68,20 +68,20 @@ def comparisons(part: dict) -> list:
         if est is not None:
             rows.append(Comparison(f"sigma_max, tau = {r['tau']:g}", Side("inertial dispersion", mesh,
                                                                           f"{r['sigma_max']:.5g}"),
-                                   Side("issue 12's linear estimate", "not stated", f"{est:.3g}"),
+                                   Side("independent linear estimate", "not stated", f"{est:.3g}"),
                                    r["sigma_max"] / est - 1.0, "ratio - 1",
                                    note="the estimate is quoted to 3 digits; its mesh is not stated"))
     rows.append(Comparison("sigma_max, friction model", Side("friction dispersion", mesh, f"{fr['sigma_max']:.5g}"),
-                           Side("issue 12's linear estimate", "not stated", f"{LINEAR_ESTIMATE[0.0]:.3g}"),
+                           Side("independent linear estimate", "not stated", f"{LINEAR_ESTIMATE[0.0]:.3g}"),
                            fr["sigma_max"] / LINEAR_ESTIMATE[0.0] - 1.0, "ratio - 1",
                            note="the estimate is quoted to 3 digits; its mesh is not stated"))
     for x in part["fixed_point"]:
-        rows.append(Comparison(f"sigma(k = {x['k']:.4g}), tau = {x['tau']:g} (verification c)",
+        rows.append(Comparison(f"sigma(k = {x['k']:.4g}), tau = {x['tau']:g}",
                                Side("inertial pencil (SLEPc)", mesh, f"{x['inertial']:.8g}"),
                                Side("friction pencil at D/(1 + eps sigma), fixed point", mesh, f"{x['fixed_point']:.8g}"),
                                x["rel_diff"], "rel. diff", note="differ by the DG0 projection of k dP: O(h^2)"))
     for x in part["runs"]:
-        rows.append(Comparison(f"rate of mode m = {x['m']}, Delta = {x['delta']:g}, tau = {x['tau']:g} (verification c)",
+        rows.append(Comparison(f"rate of mode m = {x['m']}, Delta = {x['delta']:g}, tau = {x['tau']:g}",
                                Side(f"2D inertial run, fitted ({x['steps']} steps, {x['wall_time']:.1f} s)",
                                     f"{x['nx']} cells in x (2D {x['nx']}x{x['ny']})", f"{x['sigma_fit']:.5g}"),
                                Side("inertial dispersion on the run's x-mesh", f"{x['nx']} cells in x",
@@ -96,7 +96,7 @@ def report_lines(part) -> List[str]:
     if not part:
         return []
     sc = part["scan"]
-    lines = ["", "### Inertia (issue 12): the inertial model's dispersion relation against tau", "",
+    lines = ["", "### Inertia: the inertial model's dispersion relation against tau", "",
              f"Friction time tau in units of t_0 (docs/evolve.md), D = 1; {sc['cells']} P1 cells; figure "
              f"`{sc['png']}`; the scan took {sc['seconds']:.1f} s, the checks {part['seconds_checks']:.1f} s.", "",
              "| tau | k_c | k_max | sigma_max | unstable modes m pi/Delta at Delta = 5, fastest first | "

@@ -64,11 +64,7 @@ def _run_study(ctx: Context, label: str, study, tag: str) -> dict:
     st = solve_stability(study.L, study.f, study.crs, cells=cells)
     res.update({"delta_c": st.delta_c, "delta_c_method": f"fegran.strip.stability, P2 FE on {cells} cells",
                 "tag": tag, "label": label})
-    try:
-        res["predictions"] = predictions(study, st.delta_c, cells=ctx.settings["select"].get("disp_cells"))
-    except ImportError as e:         # the dispersion relation (issue 11, section 1) is not in this tree
-        res["predictions"] = None
-        res["predictions_missing"] = f"fegran.evolve.dispersion not available ({e})"
+    res["predictions"] = predictions(study, st.delta_c, cells=ctx.settings["select"].get("disp_cells"))
     for p, pd in zip(res["predictions"] or [], res["per_delta"]):
         pd["prediction"] = p
     for pd in res["per_delta"]:
@@ -164,8 +160,6 @@ def report_lines(res: dict) -> List[str]:
         each = ", ".join(f"seed {r['seed']}: {q['n_nucleated'] if q else '-'} vs {r['n_nucleated']}" for r, q in pairs)
         lines += ["", f"Mesh check at Delta = {d:g}: the nucleated count is the same on nx = {main['nx']} and "
                   f"nx = {ref['nx']} for {same} of {len(pairs)} seeds ({each})."]
-    if res.get("main", {}).get("predictions_missing"):
-        lines += ["", f"Prediction not computed: {res['main']['predictions_missing']}."]
     return lines + [""]
 
 
