@@ -7,7 +7,8 @@ import pytest
 import fegran.reproduce as rp
 from fegran.reproduce.cases import cases
 from fegran.reproduce.comparison import Comparison, Side, comparison_rows
-from fegran.reproduce.fig2_compare import growth_rate, steady_on_mesh, threshold_from_rates, time_dependent_threshold
+from fegran.evolve.growth import step_growth_rate
+from fegran.reproduce.fig2_compare import steady_on_mesh, threshold_from_rates, time_dependent_threshold
 
 TINY = {"curve_n": 8, "cells": 80, "nx": 16, "ny": 8, "evolve_nx": 8, "evolve_t_end": 10.0, "coarsen_nx": 6,
         "coarsen_t_end": 10.0, "coarsen_snap": 0, "probe_t_end": 400.0}
@@ -123,14 +124,14 @@ def test_time_dependent_threshold_against_steady_pitchfork(tiny_report, tmp_path
 
 
 def test_growth_rate_recovers_a_backward_euler_mode():
-    """growth_rate inverts the theta scheme's amplification: a mode e^{sigma t} stepped by backward Euler
+    """step_growth_rate inverts the theta scheme's amplification: a mode e^{sigma t} stepped by backward Euler
     with steps up to |sigma| dt = 50 gives sigma back (ln g/dt would give a tenth of it)."""
     sigma = -0.04
     t, y = [0.0], [1e-3]
     for dt in [0.1 * 1.5 ** k for k in range(25)]:
         t.append(t[-1] + dt)
         y.append(y[-1] / (1.0 - sigma * dt))
-    g = growth_rate({"t": t, "Yc": y})
+    g = step_growth_rate(t, y)
     assert g["sigma"] == pytest.approx(sigma, rel=1e-9)
     dc, how = threshold_from_rates([(1.0, -0.02), (1.1, 0.02), (2.0, 0.5)], near=1.05)
     assert dc == pytest.approx(1.05) and how == "interpolated"

@@ -1,17 +1,12 @@
-r"""Growth (or decay) rates of one lateral mode measured in time-dependent runs.
+r"""Growth (or decay) rates of one lateral mode measured in time-dependent runs (docs/dispersion.md).
 
-:func:`fit_growth_rate` fits ``A(t) = A_0 e^{sigma t}`` to a mode amplitude in its
-linear stage (least squares on ``log|A|``); :func:`mode_growth` runs
-:class:`fegran.evolve.model.Evolution` from the strip plus one eigenmode
-(``EvolveConfig.init_mode``) with a constant step and returns the fitted rate
-beside the dispersion relation's ``sigma(m pi/Delta)`` on the run's own x-mesh, for
-either model (``EvolveConfig.model``; the inertial start sets the mass flux ``j`` of
-the eigenmode too, so the weakly damped sound modes, rate ~ ``-1/(2 eps)``, are not excited).
-
-Time discretisation.  Backward Euler multiplies a mode by ``1/(1 - sigma dt)``
-per step, i.e. a measured rate ``-log(1 - sigma dt)/dt = sigma (1 + sigma dt/2 + ...)``;
-:func:`mode_growth` takes ``dt = dt_factor/|sigma|`` (default 0.002: a bias
-of 0.1 %) and reports the fit against ``sigma`` itself, without correcting it.
+:func:`fit_growth_rate` fits ``A(t) = A_0 e^{sigma t}`` to a mode amplitude in its linear stage
+(least squares on ``log|A|``: for runs with small constant steps); :func:`step_growth_rate` inverts
+the theta scheme's amplification of each step (for adaptive runs, whose late steps have
+``|sigma| dt >> 1``); :func:`mode_growth` runs :class:`fegran.evolve.model.Evolution` from the strip
+plus one eigenmode with a constant step and returns the fitted rate beside the dispersion relation's
+``sigma(m pi/Delta)`` on the run's own x-mesh, for either model.  Backward Euler's bias
+``-log(1 - sigma dt)/dt = sigma (1 + sigma dt/2 + ...)`` is not corrected there: ``dt = dt_factor/|sigma|``.
 """
 from __future__ import annotations
 
@@ -70,6 +65,37 @@ def fit_growth_rate(t, a, t_min: Optional[float] = None, t_max: Optional[float] 
             "spread": spread, "sign_changes": int(np.sum(np.diff(np.sign(a[idx])) != 0))}
 
 
+def step_growth_rate(t, a, theta: float = 1.0, floor: float = 1e-12) -> Optional[dict]:
+    """Growth rate ``sigma`` of ``|a|(t)`` in the linear regime of a run with any steps (median of per-step rates).
+
+    Per accepted step, the rate of the theta scheme's amplification ``g = |a_{k+1}|/|a_k|`` of one
+    linear mode, ``g = (1 + (1-theta) sigma dt)/(1 - theta sigma dt)``, solved for ``sigma``: this is the
+    eigenvalue of the spatially discrete problem whatever ``sigma dt`` (backward Euler's late steps have
+    ``|sigma| dt >> 1``, where ``ln g/dt`` would underestimate a decay tenfold).  The median over a window:
+    a run that grows (``max |a| > 5 |a(0)|``) on ``[t_x/4, t_x]``, ``t_x`` the time ``|a|`` reaches 20 %
+    of its maximum (before saturation); any other run on ``[t_last/4, t_last]``, ``t_last`` its last point
+    above ``floor`` (a decayed mode's round-off level).  ``None`` without a step in the window.
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.abs(np.asarray(a, dtype=float))
+    ok = y > floor
+    if not np.any(ok):
+        return None
+    if y.max() > 5.0 * y[0]:
+        t_hi = t[np.flatnonzero(y >= 0.2 * y.max())[0]]
+    else:
+        t_hi = t[ok][-1]
+    win = ok & (t >= 0.25 * t_hi) & (t <= t_hi)
+    idx = np.flatnonzero(win[:-1] & win[1:])
+    if idx.size == 0:
+        return None
+    dt = t[idx + 1] - t[idx]
+    g = y[idx + 1] / y[idx]
+    sig = (g - 1.0) / (dt * (theta * g + 1.0 - theta))
+    return {"sigma": float(np.median(sig)), "spread": float(np.ptp(sig)), "t_from": float(t[idx[0]]),
+            "t_to": float(t[idx[-1] + 1]), "steps": int(idx.size)}
+
+
 def mode_growth(cfg: EvolveConfig, growth: float = 2.0, dt_factor: float = 0.002, steps_max: int = 5000,
                 comm=None) -> dict:
     """Run ``cfg`` (``init_mode`` set) with constant steps until ``|A_m|`` changed by ``e^growth``; fit its rate.
@@ -116,4 +142,4 @@ def mode_growth(cfg: EvolveConfig, growth: float = 2.0, dt_factor: float = 0.002
     return out
 
 
-__all__ = ["fit_growth_rate", "mode_growth"]
+__all__ = ["fit_growth_rate", "step_growth_rate", "mode_growth"]

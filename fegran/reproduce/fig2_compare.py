@@ -5,10 +5,9 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import List, Optional, Sequence, Tuple
 
-import numpy as np
-
+from fegran.evolve.growth import step_growth_rate
 from fegran.reproduce.cache import Context, Stage
 from fegran.reproduce.cases import cases
 from fegran.reproduce.comparison import Comparison, Side, box_mesh, fmt
@@ -19,35 +18,10 @@ from fegran.reproduce.paper import L_PAPER
 SETTINGS = {"quick": {"probe_t_end": 2000.0}, "full": {"probe_t_end": 2000.0}}
 
 
-def growth_rate(series: Dict[str, Sequence[float]], theta: float = 1.0, floor: float = 1e-12) -> Optional[dict]:
-    """Growth rate ``sigma`` of ``|Yc|(t)`` in the linear regime of a time-dependent run.
-
-    Per accepted step, the rate of the theta scheme's amplification ``g = |Yc_{k+1}|/|Yc_k|`` of one
-    linear mode, ``g = (1 + (1-theta) sigma dt)/(1 - theta sigma dt)``, solved for ``sigma``: this is the
-    eigenvalue of the spatially discrete problem whatever ``sigma dt`` (backward Euler's late steps have
-    ``|sigma| dt >> 1``, where ``ln g/dt`` would underestimate a decay tenfold).  The median over a window:
-    a run that grows (``max |Yc| > 5 |Yc(0)|``) on ``[t_x/4, t_x]``, ``t_x`` the time ``|Yc|`` reaches 20 %
-    of its maximum (before saturation); any other run on ``[t_last/4, t_last]``, ``t_last`` its last point
-    above ``floor`` (a decayed mode's round-off level).  ``None`` without a step in the window.
-    """
-    t = np.asarray(series["t"], dtype=float)
-    y = np.abs(np.asarray(series["Yc"], dtype=float))
-    ok = y > floor
-    if not np.any(ok):
-        return None
-    if y.max() > 5.0 * y[0]:
-        t_hi = t[np.flatnonzero(y >= 0.2 * y.max())[0]]
-    else:
-        t_hi = t[ok][-1]
-    win = ok & (t >= 0.25 * t_hi) & (t <= t_hi)
-    idx = np.flatnonzero(win[:-1] & win[1:])
-    if idx.size == 0:
-        return None
-    dt = t[idx + 1] - t[idx]
-    g = y[idx + 1] / y[idx]
-    sig = (g - 1.0) / (dt * (theta * g + 1.0 - theta))
-    return {"sigma": float(np.median(sig)), "spread": float(np.ptp(sig)), "t_from": float(t[idx[0]]),
-            "t_to": float(t[idx[-1] + 1]), "steps": int(idx.size)}
+def _rate(series_json: str) -> Optional[dict]:
+    """:func:`~fegran.evolve.growth.step_growth_rate` of ``|Yc|`` of a run's series file."""
+    s = json.loads(Path(series_json).read_text())
+    return step_growth_rate(s["t"], s["Yc"])
 
 
 def threshold_from_rates(points: Sequence[Sequence[float]], near: float) -> Tuple[Optional[float], str]:
@@ -114,13 +88,13 @@ def time_dependent_threshold(ctx: Context, case: dict, nx: int, ny: int, near: f
                              extra: Sequence[Sequence[float]] = ()) -> dict:
     """The time-dependent model's own discrete threshold on the mesh ``nx x ny``: two probe runs at
     ``near (1 -+ PROBE_OFFSET)`` (``near``: e.g. the steady solver's pitchfork on that mesh), their growth
-    rates (:func:`growth_rate`) and, with any ``extra`` ``(Delta, sigma)``, :func:`threshold_from_rates`."""
+    rates (:func:`~fegran.evolve.growth.step_growth_rate`) and, with any ``extra`` ``(Delta, sigma)``, :func:`threshold_from_rates`."""
     probes, rates = [], list(extra)
     for sgn in (-1.0, +1.0):
         Dp = near * (1.0 + sgn * PROBE_OFFSET)
         pr = evolve_run(ctx, case, Dp, nx, t_end, seed=1, tag=f"probe_{nx}x{ny}_{'lo' if sgn < 0 else 'hi'}",
                         ny=ny, until_steady=False, figure=False)
-        g = growth_rate(json.loads(Path(pr["series"]).read_text()))
+        g = _rate(pr["series"])
         probes.append({"delta": Dp, "t_end": pr["t_end"], "growth": g, "wall_time": pr["wall_time"]})
         rates.append((Dp, g["sigma"] if g else None))
     dc, how = threshold_from_rates(rates, near)
@@ -135,7 +109,7 @@ def stage_fig2_compare(ctx: Context) -> dict:
     model's unknown is the density nt = 1/z (P1) with its loss and mass lumped (vertex rule), the steady
     solver's is z (P1) with quadrature; so their thresholds differ by O(h^2) and each is measured:
     the steady solver's is the continuation's pitchfork on that mesh, the time-dependent one's is where
-    the growth rate of |Yc| (``growth_rate``) changes sign, from two short probe runs on the same mesh at
+    the growth rate of |Yc| (``step_growth_rate``) changes sign, from two short probe runs on the same mesh at
     ``Delta_bif (1 -+ PROBE_OFFSET)`` (:func:`time_dependent_threshold`).
     """
     nx = int(ctx.settings["evolve_nx"])
@@ -147,7 +121,7 @@ def stage_fig2_compare(ctx: Context) -> dict:
         for run in evc["runs"]:
             D, ny = float(run["delta"]), int(run["ny"])
             st = steady_on_mesh(case, D, nx, ny)
-            rate = growth_rate(json.loads(Path(run["series"]).read_text()))
+            rate = _rate(run["series"])
             near = st["delta_bif"] if st["delta_bif"] is not None else float(case["delta_c"])
             # the probes only: the run's own rate comes from whatever window its length allowed
             th = time_dependent_threshold(ctx, case, nx, ny, near, t_probe)
@@ -210,5 +184,5 @@ def comparisons(res: dict) -> List[Comparison]:
 STAGE = Stage("fig2_compare", stage_fig2_compare, ["probe_t_end"], needs=["marginal", "wnl", "evolve"],
               title="Fig. 2 like for like: time-dependent end states and the steady solver on the same mesh")
 
-__all__ = ["SETTINGS", "PROBE_OFFSET", "STAGE", "growth_rate", "threshold_from_rates", "steady_on_mesh",
+__all__ = ["SETTINGS", "PROBE_OFFSET", "STAGE", "threshold_from_rates", "steady_on_mesh",
            "time_dependent_threshold", "stage_fig2_compare", "comparisons"]
