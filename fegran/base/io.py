@@ -50,18 +50,12 @@ import dolfinx.fem
 import dolfinx.io
 
 from fegran.base.dolfinx_compat import function_space, xdmf_write_function
-from fegran.base.atomic import atomic_path, write_text
-from fegran.base.jsonutil import jsonable as _jsonable
+from fegran.base.atomic import write_text
 
 PathLike = Union[str, os.PathLike]
 
 
-# --------------------------------------------------------------------------- atomic files
-def write_json(path: PathLike, obj: Any, comm: Optional[MPI.Comm] = None) -> Path:
-    """Write ``obj`` as strict JSON (NaN/inf become null), atomically; rank 0 writes."""
-    return write_text(path, json.dumps(_jsonable(obj), indent=2, allow_nan=False) + "\n", comm)
-
-
+# --------------------------------------------------------------------------- JSON
 def read_json(path: PathLike) -> Any:
     return json.loads(Path(path).read_text())
 
@@ -289,12 +283,6 @@ def _pvd_text(datasets) -> str:
     return "".join(out)
 
 
-def _write_text(path: Path, text: str) -> None:
-    """Write one file atomically from this rank alone."""
-    with atomic_path(path) as tmp:
-        tmp.write_text(text)
-
-
 def _piece_re(stem: str):
     import re
     return re.compile(re.escape(stem) + r"_p(\d+)\.vtu$")
@@ -321,16 +309,16 @@ def write_vtk_functions(path: PathLike, functions, comm: MPI.Comm, t: Optional[f
     pieces = _piece_re(base.name)
     if comm.size == 1:
         target = base.with_name(base.name + ".vtu")
-        _write_text(target, _vtu_text(*piece, t=t))
+        write_text(target, _vtu_text(*piece, t=t))
         stale = [base.with_name(base.name + ".pvtu")] + [p for p in base.parent.iterdir() if pieces.match(p.name)]
     else:
         target = base.with_name(base.name + ".pvtu")
         mine = base.with_name(f"{base.name}_p{comm.rank}.vtu")
-        _write_text(mine, _vtu_text(*piece, t=t))
+        write_text(mine, _vtu_text(*piece, t=t))
         comm.barrier()                                  # all pieces exist before the file that names them
         stale = []
         if comm.rank == 0:
-            _write_text(target, _pvtu_text([f"{base.name}_p{r}.vtu" for r in range(comm.size)], names))
+            write_text(target, _pvtu_text([f"{base.name}_p{r}.vtu" for r in range(comm.size)], names))
             stale = [base.with_name(base.name + ".vtu")] + [
                 p for p in base.parent.iterdir() if (m := pieces.match(p.name)) and int(m.group(1)) >= comm.size]
     if comm.rank == 0:
@@ -426,7 +414,7 @@ class VTKSeries:
         target = write_vtk_functions(self.dir / f"{self.path.stem}_{k:06d}", functions, self.comm, t=float(t))
         self.datasets.append((float(t), os.path.relpath(target, self.path.parent)))
         if self.comm.rank == 0:
-            _write_text(self.path, _pvd_text(self.datasets))
+            write_text(self.path, _pvd_text(self.datasets))
         self.comm.barrier()
         return target
 
@@ -469,7 +457,7 @@ def read_mesh(path: PathLike, comm: MPI.Comm = MPI.COMM_WORLD, name: str = "Grid
         return f.read_mesh(name=name)
 
 
-__all__ = ["atomic_path", "write_json", "read_json", "write_state", "read_fields", "physical_geometry",
+__all__ = ["read_json", "write_state", "read_fields", "physical_geometry",
            "state_functions", "write_vtk", "write_vtk_functions", "vtk_piece", "vtk_path", "remove_vtk", "VTKSeries",
            "remove_vtk_series",
            "msh_to_xdmf", "read_mesh"]

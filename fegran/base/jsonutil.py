@@ -35,11 +35,7 @@ def dumps(o: Any, **kw) -> str:
     return json.dumps(jsonable(o), allow_nan=False, **kw)
 
 
-def write_text_atomic(path: Path, text: str) -> Path:
-    """Serial atomic write (:func:`fegran.base.atomic.write_text`): a reader never sees half a file."""
-    return write_text(path, text)
-
-
-def write_json_atomic(path: Path, data: Any) -> Path:
-    """Strict JSON (:func:`jsonable`), written atomically."""
-    return write_text_atomic(path, dumps(data, indent=1) + "\n")
+def write_json_atomic(path, data: Any, comm=None) -> Path:
+    """Strict JSON (:func:`jsonable`), written atomically by :func:`fegran.base.atomic.write_text` (rank 0
+    writes when ``comm`` is given; collective)."""
+    return write_text(path, dumps(data, indent=1) + "\n", comm)

@@ -113,7 +113,7 @@ def _row(p: dict) -> dict:
 def _write_csv(path: Path, rows, comm) -> None:
     import csv
 
-    from fegran.base.io import atomic_path
+    from fegran.base.atomic import atomic_path
     from fegran.base.jsonutil import jsonable
 
     with atomic_path(path, comm) as tmp:
@@ -130,7 +130,8 @@ def run(args) -> int:
     from mpi4py import MPI
 
     from fegran.continuation.driver import DeltaContinuation
-    from fegran.base.io import remove_vtk, state_functions, write_json, write_state, write_vtk
+    from fegran.base.io import remove_vtk, state_functions, write_state, write_vtk
+    from fegran.base.jsonutil import write_json_atomic
     from fegran.steady.problem import SteadyProblem
     from fegran.strip.stability import solve_stability
 
@@ -194,7 +195,7 @@ def run(args) -> int:
         out["files"] = files
     out["seconds"] = time.perf_counter() - t0
     if args.out is not None:
-        write_json(Path(args.out) / "branch.json", out, comm=comm)
+        write_json_atomic(Path(args.out) / "branch.json", out, comm=comm)
     emit(args, out, human=_human)
     return 3 if failed else 0
 

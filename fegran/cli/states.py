@@ -119,7 +119,8 @@ def run(args) -> int:
     from mpi4py import MPI
 
     from fegran.base.errors import ConvergenceError
-    from fegran.base.io import state_functions, write_json, write_state, write_vtk
+    from fegran.base.io import state_functions, write_state, write_vtk
+    from fegran.base.jsonutil import write_json_atomic
     from fegran.cli.guard import lock_out
     from fegran.continuation.states import StateSearch
     from fegran.steady.problem import SteadyProblem
@@ -143,7 +144,7 @@ def run(args) -> int:
                    attempts=search.attempts, seconds=time.perf_counter() - t0)
         if args.out is not None:
             out["files"] = {"summary": str(Path(args.out) / "states.json")}
-            write_json(Path(args.out) / "states.json", out, comm=comm)
+            write_json_atomic(Path(args.out) / "states.json", out, comm=comm)
         emit(args, out, human=lambda r: f"not converged: {r['error']}")
         return 3
     tol = args.delta / args.ny                     # a cluster within one cell of a wall is a corner cluster
@@ -163,7 +164,7 @@ def run(args) -> int:
         out["files"] = files
     out["seconds"] = time.perf_counter() - t0
     if args.out is not None:
-        write_json(Path(args.out) / "states.json", out, comm=comm)
+        write_json_atomic(Path(args.out) / "states.json", out, comm=comm)
     emit(args, out, human=_human)
     return 0
 

@@ -87,7 +87,8 @@ def run(args) -> int:
 
     from fegran.base.errors import ConvergenceError
     from fegran.cli.guard import lock_out, read_mesh_checked, remove_previous
-    from fegran.base.io import remove_vtk, state_functions, vtk_path, write_json, write_state, write_vtk
+    from fegran.base.io import remove_vtk, state_functions, vtk_path, write_state, write_vtk
+    from fegran.base.jsonutil import write_json_atomic
     from fegran.steady.problem import SteadyProblem
     from fegran.steady.solver import SteadySolver
 
@@ -117,7 +118,7 @@ def run(args) -> int:
         if args.out is not None:           # the directory describes this (failed) run, nothing else
             out["files"] = {"failed_iterate": e.path, "summary": str(Path(args.out) / "steady.json")}
             out["removed_previous"] = stale
-            write_json(Path(args.out) / "steady.json", out, comm=MPI.COMM_WORLD)
+            write_json_atomic(Path(args.out) / "steady.json", out, comm=MPI.COMM_WORLD)
         emit(args, out, human=lambda r: f"not converged: {r['error']}")
         return 3
     out = problem.diagnostics()
@@ -134,7 +135,7 @@ def run(args) -> int:
         write_state(d / "steady.xdmf", problem, functions=fields)
         if args.vtk:
             write_vtk(d / "steady", problem, functions=fields)
-        write_json(d / "steady.json", out, comm=MPI.COMM_WORLD)
+        write_json_atomic(d / "steady.json", out, comm=MPI.COMM_WORLD)
     emit(args, out, human=_human)
     return 0
 

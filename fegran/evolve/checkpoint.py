@@ -11,7 +11,8 @@ import numpy as np
 
 from fegran.base.atomic import atomic_path
 from fegran.base.errors import ParameterError
-from fegran.base.jsonutil import dumps, write_text_atomic
+from fegran.base.atomic import write_text
+from fegran.base.jsonutil import dumps
 from fegran.evolve.config import EvolveConfig, PathLike
 from fegran.evolve.output import SERIES_KEYS, _write_series
 
@@ -116,7 +117,7 @@ class Checkpoints:
             np.savez(tmp, **arrays)
         self.comm.barrier()
         if self.comm.rank == 0:
-            write_text_atomic(d / "state.json", dumps(self._state()))      # strict JSON (NaN -> null)
+            write_text(d / "state.json", dumps(self._state()))      # strict JSON (NaN -> null)
             _write_series(self.out, self.series)
 
     def _restore(self) -> bool:

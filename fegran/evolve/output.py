@@ -14,8 +14,8 @@ import dolfinx.io
 import dolfinx.mesh
 
 from fegran.base import dolfinx_compat as compat
-from fegran.base.atomic import atomic_path
-from fegran.base.jsonutil import dumps, write_text_atomic
+from fegran.base.atomic import atomic_path, write_text
+from fegran.base.jsonutil import dumps
 
 
 SERIES_KEYS = ["step", "t", "dt", "Yc", "n_clusters", "z_min", "mass", "rate", "newton_its"]
@@ -88,9 +88,9 @@ def _write_series(out: Path, series: List[dict]) -> Tuple[Path, Path]:
     csv = out / "series.csv"
     keys = SERIES_KEYS + (["mode_amplitude"] if series and "mode_amplitude" in series[0] else [])
     lines = [",".join(keys)] + [",".join(_csv_field(r[k]) for k in keys) for r in series]
-    write_text_atomic(csv, "\n".join(lines) + "\n")
+    write_text(csv, "\n".join(lines) + "\n")
     js = out / "series.json"
-    write_text_atomic(js, dumps({k: [r[k] for r in series] for k in keys}))
+    write_text(js, dumps({k: [r[k] for r in series] for k in keys}))
     return csv, js
 
 

@@ -15,7 +15,8 @@ from mpi4py import MPI
 
 from fegran.base.clusters import PROMINENCE
 from fegran.base.errors import ConvergenceError, ParameterError, require_positive
-from fegran.base.jsonutil import dumps, write_text_atomic
+from fegran.base.atomic import write_text
+from fegran.base.jsonutil import dumps
 from fegran.evolve.checkpoint import Checkpoints
 from fegran.evolve.config import EvolveConfig, PathLike
 from fegran.evolve.control import SteadyTest, StepControl
@@ -176,7 +177,7 @@ class Runner(StepControl, SteadyTest, Checkpoints, Output):
                            stopped_by="steady" if steady else ("t-max" if getattr(self, "_until_steady", False)
                                                                else "t-end"))
         if self.out is not None and self.comm.rank == 0:
-            write_text_atomic(self.out / "result.json", dumps(res.as_dict(), indent=1))
+            write_text(self.out / "result.json", dumps(res.as_dict(), indent=1))
         return res
 
 

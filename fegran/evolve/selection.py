@@ -64,7 +64,8 @@ import numpy as np
 from mpi4py import MPI
 
 from fegran.base.errors import ConvergenceError, ParameterError, require_positive
-from fegran.base.jsonutil import dumps, write_text_atomic
+from fegran.base.atomic import write_text
+from fegran.base.jsonutil import dumps
 from fegran.constitutive.relations import CRSet, get_crs
 from fegran.evolve.config import EvolveConfig, PathLike
 
@@ -247,7 +248,7 @@ class SelectionStudy:
                                  resume=(d / "checkpoint" / "state.json").exists())
             except ConvergenceError as e:
                 if comm.rank == 0:          # the failure, beside the checkpoint it left (read by unfinished)
-                    write_text_atomic(d / FAILED, dumps({"error": str(e), "t": runner.t, "step": runner.step_no}))
+                    write_text(d / FAILED, dumps({"error": str(e), "t": runner.t, "step": runner.step_no}))
                 raise
             if comm.rank == 0:
                 (d / FAILED).unlink(missing_ok=True)
@@ -257,7 +258,7 @@ class SelectionStudy:
                "steady": res.steady, "t_final": res.t_end, "steps": res.steps, "mass_drift": res.mass_drift,
                "wall_time": res.wall_time, "wall_this_call": time.perf_counter() - t0}
         if comm.rank == 0:
-            write_text_atomic(summ, dumps(rec, indent=1))
+            write_text(summ, dumps(rec, indent=1))
         rec = _with_statistics(rec, d)
         log.info("selection: Delta = %g seed %d: %d nucleated, single from t = %s, corner %s (%.0f s)",
                  delta, seed, rec["n_nucleated"], rec["t_single"], rec["corner"], rec["wall_time"])

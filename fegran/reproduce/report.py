@@ -6,7 +6,7 @@ import os
 from pathlib import Path
 from typing import List, Optional
 
-from fegran.base.jsonutil import write_text_atomic
+from fegran.base.atomic import write_text
 from fegran.reproduce import coarsening, dynamics, fig2_compare, fig3, inertial, phase, selection, states
 from fegran.reproduce.cache import Context
 from fegran.reproduce.comparison import box_mesh, comparison_table, fmt
@@ -141,7 +141,7 @@ def write_report(ctx: Context, durations: Optional[dict] = None) -> Path:
               "`durations.json`):", ""]
     for mode in sorted(MEASURED):
         lines.append(f"* `{mode}`: {format_record(MEASURED[mode])}")
-    return write_text_atomic(ctx.out / "report.md", "\n".join(lines) + "\n")
+    return write_text(ctx.out / "report.md", "\n".join(lines) + "\n")
 
 
 def _collect_pngs(o) -> List[str]:
