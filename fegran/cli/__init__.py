@@ -15,8 +15,6 @@ from typing import Callable, List, Optional
 
 from fegran.base.jsonutil import dumps, jsonable
 
-_clean = jsonable   # the name the topic modules use
-
 # Topic modules; each defines ``register(subparsers)``.
 _TOPICS = ["fegran.cli.strip", "fegran.cli.steady", "fegran.cli.continue_", "fegran.cli.wnl", "fegran.cli.evolve",
            "fegran.cli.mesh", "fegran.cli.dispersion", "fegran.cli.states", "fegran.cli.phase",

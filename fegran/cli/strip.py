@@ -104,12 +104,6 @@ def cmd_stability_curve(args) -> int:
     return 0
 
 
-def _jsonable(d: dict) -> dict:
-    from fegran.cli import _clean
-
-    return _clean(d)
-
-
 def register(subparsers) -> None:
     p = subparsers.add_parser("strip", help="the 1D strip state Z(x) (F20)-(F60)",
                               description="The strip state at (L, f): z0 = Z(0), z1 = Z(1), int_Q = ∫Q dx, "
