@@ -25,7 +25,8 @@ from fegran.base.errors import ConvergenceError, ParameterError
 from fegran.base.io import msh_to_xdmf, read_fields, read_json, read_mesh, write_state
 from fegran.base.mesh import grade
 from fegran.steady.problem import SteadyProblem
-from fegran.steady.solver import SteadySolver, amplitude_scalar
+from fegran.steady.scalars import amplitude_scalar
+from fegran.steady.solver import SteadySolver
 from conftest import json_failure
 
 #: the checks of the real-space multiplier run where the stack has one (dolfinx >= 0.9 with scifem)

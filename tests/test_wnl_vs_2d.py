@@ -150,7 +150,8 @@ def amplitude_solves(t: Traced, ycs) -> List[float]:
 
 def delta_at(t: Traced, yc: float) -> float:
     """Delta at fixed Y_c (amplitude equation A3), Newton from the problem's current state."""
-    from fegran.steady.solver import SteadySolver, amplitude_scalar
+    from fegran.steady.scalars import amplitude_scalar
+    from fegran.steady.solver import SteadySolver
 
     p = t.continuation.problem
     SteadySolver(p, extra_scalars=[amplitude_scalar(p, yc)]).solve("failed_amplitude_test")

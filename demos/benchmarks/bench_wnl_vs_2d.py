@@ -114,7 +114,8 @@ class FixedYc:
         self.mode = pf.mode
 
     def delta(self, yc: float) -> float:
-        from fegran.steady.solver import SteadySolver, amplitude_scalar
+        from fegran.steady.scalars import amplitude_scalar
+        from fegran.steady.solver import SteadySolver
 
         near = min(self.states, key=lambda y: abs(y - yc))
         x = self.states[near]

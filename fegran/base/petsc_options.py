@@ -12,7 +12,7 @@ object (:meth:`Options.active`) and are removed afterwards.  So
 * the database never holds a default that an earlier solver left behind.
 
 Options that PETSc reads late (MUMPS's ``mat_mumps_icntl_*`` at the first
-factorisation, the AMG of :class:`fegran.steady.solver.BorderedAMG` at every
+factorisation, the AMG of :class:`fegran.steady.bordered_amg.BorderedAMG` at every
 Jacobian) are present because the solve runs inside :meth:`Options.active`.
 """
 from __future__ import annotations

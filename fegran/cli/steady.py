@@ -57,7 +57,7 @@ def _validate(args):
     from fegran.base.errors import ParameterError, require_positive
     from fegran.cli.guard import (check_box_mesh, check_memory, check_mesh_file, check_out_dir, check_petsc_options,
                                   require_delta)
-    from fegran.steady.solver import check_multiplier
+    from fegran.steady.systems import check_multiplier
     from fegran.strip.shooting import check_f
 
     crs, L = crs_and_L(args)

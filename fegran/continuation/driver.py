@@ -6,7 +6,7 @@ parameters, var, lazy_form("dR_ddelta"), Yc(), z_range(), ...``) and solve
 its bordered system with :class:`fegran.steady.solver.SteadySolver`; they never look
 inside the physics.  The unknowns are ``x = (z, lam, Delta)``; the residual
 is ``(R, G)`` of (F20)-(F60) plus one equation for Delta, appended to the
-bordered Newton matrix as an extra :class:`~fegran.steady.solver.BorderScalar`
+bordered Newton matrix as an extra :class:`~fegran.steady.systems.BorderScalar`
 (column ``dR/dDelta`` from :func:`fegran.steady.problem.diff_form`, since the
 forms depend on Delta explicitly through ``grad = (d/dx, Delta^{-1} d/deta)``
 and ``dxdy = Delta dx deta``):
@@ -41,7 +41,7 @@ and ``dxdy = Delta dx deta``):
     matrix and ``a`` such that ``Y_c`` changes by ``Y_c^*`` to first order;
     ``Y_c^* -> -Y_c^*`` gives the mirror branch.  After a few amplitude
     steps the branch is continued by (A1).  (A3) is
-    :func:`fegran.steady.solver.amplitude_scalar`.
+    :func:`fegran.steady.scalars.amplitude_scalar`.
 
 The pitchfork on the strip branch is located where the lowest odd eigenvalue
 of the linearised problem (:mod:`fegran.steady.stability`, psi metric: the 2D
@@ -77,7 +77,10 @@ import ufl
 
 from fegran.constitutive.relations import CLOSE_PACKED_TOL
 from fegran.base.errors import ConvergenceError, ParameterError
-from fegran.steady.solver import BorderScalar, SteadySolver, amplitude_scalar, attach_border_pc
+from fegran.steady.bordered_amg import attach_border_pc
+from fegran.steady.scalars import amplitude_scalar
+from fegran.steady.solver import SteadySolver
+from fegran.steady.systems import BorderScalar
 from fegran.steady.stability import LinearStability, Spectrum
 from fegran.continuation.records import State, BranchPoint, Branch, Pitchfork, ContinuationResult, wall_clusters
 from fegran.continuation.equations import ArclengthEquation, SymmetryEquation

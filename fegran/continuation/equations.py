@@ -1,6 +1,6 @@
-"""The extra equations of the extended system, each a :class:`~fegran.steady.solver.BorderScalar` row of the bordered
+"""The extra equations of the extended system, each a :class:`~fegran.steady.systems.BorderScalar` row of the bordered
 Newton matrix: pseudo-arclength (A1) with the weighted inner product (A2), and the symmetry border (A4).
-(The amplitude equation (A3) is :func:`fegran.steady.solver.amplitude_scalar`.)
+(The amplitude equation (A3) is :func:`fegran.steady.scalars.amplitude_scalar`.)
 """
 from __future__ import annotations
 
@@ -10,7 +10,8 @@ from typing import Optional
 import numpy as np
 from mpi4py import MPI
 
-from fegran.steady.solver import BorderScalar, BorderedSystem, amplitude_scalar
+from fegran.steady.scalars import amplitude_scalar
+from fegran.steady.systems import BorderScalar, BorderedSystem
 from fegran.continuation.records import State
 
 

@@ -259,11 +259,11 @@ def lateral_amplitude(problem, weights: np.ndarray, m: int) -> float:
 def lateral_amplitude_scalar(problem, weights: np.ndarray, m: int, target: float):
     r"""Delta as an extra unknown, fixed by ``A_m(z) = target`` (the amplitude equation (A3) of the m-th pitchfork).
 
-    As :func:`fegran.steady.solver.amplitude_scalar` (which fixes ``Yc``), for the
+    As :func:`fegran.steady.scalars.amplitude_scalar` (which fixes ``Yc``), for the
     branch of lateral mode m: for even m the mode is mirror-symmetric and
     ``Yc`` does not see it.  ``A_m`` does not depend on Delta or lam (zero corner).
     """
-    from fegran.steady.solver import BorderScalar
+    from fegran.steady.systems import BorderScalar
 
     n = weights.size
     eta = problem.V.tabulate_dof_coordinates()[:n, 1]
