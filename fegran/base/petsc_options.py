@@ -108,4 +108,13 @@ def deferred_interrupts() -> Iterator[None]:
                 signal.raise_signal(signum)
 
 
-__all__ = ["Options", "deferred_interrupts"]
+def snes_reason_name(reason: int) -> str:
+    """The ``PETSc.SNES.ConvergedReason`` name of ``reason`` (e.g. ``"DIVERGED_MAX_IT"``)."""
+    R = PETSc.SNES.ConvergedReason
+    for name in dir(R):
+        if not name.startswith("_") and name != "ITERATING" and getattr(R, name) == reason:
+            return name
+    return str(reason)
+
+
+__all__ = ["Options", "deferred_interrupts", "snes_reason_name"]

@@ -21,20 +21,13 @@ from petsc4py import PETSc
 
 from fegran.base.errors import ConvergenceError, ParameterError
 from fegran.base.io import write_state          # a leaf module (dolfinx/meshio only), used for the failure dump
-from fegran.base.petsc_options import Options
+from fegran.base.petsc_options import Options, snes_reason_name
 from fegran.steady.bordered_amg import attach_border_pc
 from fegran.steady.presets import PRESETS, SNES_DEFAULTS
 from fegran.steady.scalars import multiplier_scalar
 from fegran.steady.systems import BorderedSystem, BorderScalar, RealSpaceSystem, check_multiplier
 
 log = logging.getLogger("fegran")
-
-
-def _reason_name(reason: int) -> str:
-    for name in dir(PETSc.SNES.ConvergedReason):
-        if not name.startswith("_") and getattr(PETSc.SNES.ConvergedReason, name) == reason:
-            return name
-    return str(reason)
 
 
 @dataclass
@@ -161,11 +154,11 @@ class SteadySolver:
         finite = self.problem.comm.allreduce(bool(np.all(np.isfinite(sysm.x.array_r))), op=MPI.LAND)
         if reason > 0 and finite:
             sysm.vec_to_state(sysm.x)
-            return SolveResult(True, _reason_name(reason), its, lits, hist, seconds)
+            return SolveResult(True, snes_reason_name(reason), its, lits, hist, seconds)
         # failure: back to the last finite iterate, save it, raise
         sysm.vec_to_state(self._last_good)
         path = self._save_failure(failure_name)
-        raise ConvergenceError(f"SNES did not converge ({_reason_name(reason)}, {its} iterations)",
+        raise ConvergenceError(f"SNES did not converge ({snes_reason_name(reason)}, {its} iterations)",
                                history=hist, path=path)
 
     def _save_failure(self, name: str) -> Optional[str]:
