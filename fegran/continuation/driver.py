@@ -1,64 +1,14 @@
-r"""Continuation in the aspect ratio Delta and branch switching at the symmetry-breaking pitchfork.
+"""Continuation in the aspect ratio Delta and branch switching at the symmetry-breaking pitchfork.
 
-These drivers take any problem object with the interface of
-:class:`fegran.steady.problem.SteadyProblem` (``z, V, comm, delta, lam,
-parameters, var, lazy_form("dR_ddelta"), Yc(), z_range(), ...``) and solve
-its bordered system with :class:`fegran.steady.solver.SteadySolver`; they never look
-inside the physics.  The unknowns are ``x = (z, lam, Delta)``; the residual
-is ``(R, G)`` of (F20)-(F60) plus one equation for Delta, appended to the
-bordered Newton matrix as an extra :class:`~fegran.steady.systems.BorderScalar`
-(column ``dR/dDelta`` from :func:`fegran.steady.problem.diff_form`, since the
-forms depend on Delta explicitly through ``grad = (d/dx, Delta^{-1} d/deta)``
-and ``dxdy = Delta dx deta``):
-
-*Pseudo-arclength* (Keller)
-    .. math::  \langle t_k, x - x_k\rangle_W - \delta s = 0               \qquad (A1)
-
-    with the tangent ``t_k`` (``K_ext t_k = e_Delta``, ``K_ext`` the
-    Jacobian of (R, G, A1) with the row ``t_{k-1}``; ``<t_k, t_{k-1}>_W = 1 > 0``
-    keeps the orientation) and the weighted inner product
-
-    .. math::  \langle a, b\rangle_W = \int \frac{a_z b_z}{z_0^2}\,dx\,d\eta
-               + \frac{a_\lambda b_\lambda}{\lambda_0^2} + a_\Delta b_\Delta     \qquad (A2)
-
-    (relative density change ``dn/n = -dz/z``, lumped; ``z_0, lam_0`` the
-    state where the branch starts), so a step ``ds`` is a relative change
-    of the state, whatever the contrast between cluster and gas.
-    Predictor ``x_k + ds t_k``, corrector SNES on (R, G, A1); the step
-    grows or shrinks with the Newton iterations and is halved on failure.
-    A *fold* is a sign change of ``dDelta/ds = t_Delta`` between two points:
-    recorded (Delta of the vertex of the parabola through three points) and
-    passed.
-
-*Amplitude* (near the pitchfork)
-    .. math::  Y_c(z) - Y_c^* = 0                                         \qquad (A3)
-
-    (cmass, ``y`` from the box middle) with Delta the unknown.  At the
-    pitchfork ``Delta - Delta_bif = O(Y_c^2)``: Delta is a bad parameter
-    (from "strip + small mode" at fixed Delta, Newton falls back to the
-    strip) while ``Y_c`` is a good one.  The first guess is ``z_bif +
-    a phi_c`` with ``phi_c`` the critical (odd) eigenvector of the Newton
-    matrix and ``a`` such that ``Y_c`` changes by ``Y_c^*`` to first order;
-    ``Y_c^* -> -Y_c^*`` gives the mirror branch.  After a few amplitude
-    steps the branch is continued by (A1).  (A3) is
-    :func:`fegran.steady.scalars.amplitude_scalar`.
-
-The pitchfork on the strip branch is located where the lowest odd eigenvalue
-of the linearised problem (:mod:`fegran.steady.stability`, psi metric: the 2D
-version of F130, ``sigma = sigma_1D + (pi/Delta)^2`` on the strip) changes
-sign: a Brent root search in Delta with a Newton solve of the strip at each
-trial value (bordered by the odd mode, (A4) of :class:`SymmetryEquation`,
-because the Newton matrix becomes singular there).  The zero of that
-eigenvalue is the singular point of the Newton matrix itself, so
-``delta_bif`` is the discrete pitchfork.  Compare with ``Delta_c = pi/k_c``
-of :mod:`fegran.strip.stability` (1D): P1 converges at second order, P2 at fourth
-(``demos/benchmarks/bench_continuation.py``).
-
-Typical use::
+The drivers take any problem with the interface of :class:`fegran.steady.problem.SteadyProblem` and
+solve its bordered system with :class:`fegran.steady.solver.SteadySolver`, Delta appended as an extra
+:class:`~fegran.steady.systems.BorderScalar`: pseudo-arclength (A1) with the weighted product (A2),
+the amplitude equation (A3) near the pitchfork (:func:`fegran.steady.scalars.amplitude_scalar`), and
+the pitchfork located where the lowest odd psi-metric eigenvalue changes sign (docs/steady.md,
+section 5)::
 
     problem = SteadyProblem(12500, 0.030, 0.7, nx=48, ny=16)
     res = DeltaContinuation(problem).run(0.7, 1.0)        # strip, pitchfork, +/- branches
-    res.delta_bif, [(p.delta, p.Yc, p.stable) for p in res.branches[0].points]
 """
 from __future__ import annotations
 

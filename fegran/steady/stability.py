@@ -1,91 +1,10 @@
-r"""Linear stability of 2D steady states: the smallest eigenvalues of the linearised problem (SLEPc).
+"""Linear stability of 2D steady states: the smallest eigenvalues of the linearised problem (SLEPc).
 
-Two generalised eigenproblems ``A x = sigma B x`` are built about the
-problem's current state ``(z, lam)`` at its ``Delta``.  Both have the same
-``A``-part where it matters: their ``sigma = 0`` points are exactly the points
-where the bordered Newton matrix of the steady problem,
-
-.. math::  K = \begin{pmatrix} J_{zz} & \partial_\lambda R \\ \partial_z G & 0\end{pmatrix}
-           \qquad\text{(F20-F40 linearised; F60 row)}
-
-is singular, i.e. the steady bifurcations and folds that
-:mod:`fegran.continuation.driver` meets (an eigenvalue crossing zero does not depend
-on the mass matrix).  They differ in what a nonzero ``sigma`` means.
-
-``metric="psi"`` -- the paper's operator (F130) in 2D
-    ``B = diag(M_F, 0)`` with ``M_F = \int F(z) w v``.  In z-variables
-    ``J_zz w`` is the weak form of ``-\nabla^2\phi + L Q_\Psi \phi`` with the
-    Robin term of (F150) acting on ``phi = F(z) w`` (``grad psi = F grad z``),
-    and ``M_F w`` is ``\int phi v``: so ``sigma`` is, in the continuum limit,
-    the eigenvalue of the symmetric psi-operator.  On the strip the lateral
-    modes ``phi = Y(x) cos(j pi eta)`` give ``sigma_j = sigma_min(1D) +
-    (j pi/Delta)^2`` (:func:`strip_lateral_sigma`); the discrete 2D and 1D
-    problems agree as ``h -> 0``.  We keep z-variables (the solver's unknowns)
-    with a non-symmetric solver rather than the symmetric psi form because
-    then ``A`` *is* the Newton matrix ``K``: the discrete zero crossing is the
-    discrete pitchfork of the continuation, not an ``O(h^p)`` neighbour of it.
-    The k = 0 (y-independent) sector of this pencil is **not** physical:
-    the mass row and the lam column are different vectors, so the constraint
-    acts as an oblique projection and the pencil has a complex pair with
-    negative real part (about ``-52 +- 61i`` at ``L = 12500, f = 0.03``, for
-    every Delta) although the strip is the unique 1D state.  Use this metric
-    for the 1D/2D comparison and for locating crossings, not for stability.
-
-``metric="quasistatic"`` (default) -- growth rates of the friction-dominated model
-    The time-dependent model of ``docs/model.md`` (the one :mod:`fegran.evolve`
-    integrates) in the limit of fast pressure equilibration, ``D -> inf``:
-    the pressure is uniform, ``p = P(t)``, ``T = P t(z)``, the velocity is a
-    potential flow ``v = z grad(phi)`` (``phi = -D delta p``), and
-
-    .. math::
-
-        \partial_t n = -\nabla^2\phi,\quad \partial_n\phi = 0,        \qquad (Q1)
-
-        \frac{t}{z}\dot P + P(1+t')\,\nabla\cdot(z\nabla\phi)
-            = \nabla\cdot(P^{3/2}F\nabla z) - \mathcal{L} P^{3/2} Q,
-            \quad P^{3/2}F\partial_x z = P^{1/2} H \text{ at } x = 1      \qquad (Q2)
-
-    (from ``n DT/Dt = -p div v + div J - L q T^{3/2}`` with ``Dz/Dt = z div v``;
-    at a steady state ``lam = 1/(L P)``, so Q2 is (energy2) with (F40)).
-    Linearising about the steady state (``phi = 0``) with modes ``e^{st}``,
-    test functions ``w`` (Q2) and ``chi`` (Q1), unknowns ``(dz, phi, dlam, mu)``
-    (``dlam = -lam dP/P``; ``mu`` the multiplier of the gauge ``int phi = 0``)
-    and ``s = P^{1/2} s_hat``:
-
-    .. math::
-
-        J_{zz} dz - Z(\phi) + \partial_\lambda R\, d\lambda = \hat s\,\lambda^{-1}\!\int \tfrac{t}{z} w\; d\lambda  \qquad (Q3)
-
-        \int\nabla\phi\cdot\nabla\chi + \mu\int\chi = -\hat s\int dz\,\chi/z^2                       \qquad (Q4)
-
-        \partial_z G\,dz = 0,\qquad \int\phi = 0                                                      \qquad (Q5)
-
-    with ``Z(phi; w) = \int z \nabla\phi\cdot\nabla((1+t'(z)) w)``.  Q4 with
-    ``chi = 1`` is mass conservation; the explicit mass row in Q5 removes the
-    neutral "change the mass" mode (the strip family in f).  At ``s = 0``
-    (Q3)-(Q5) reduce to ``K``.  We report ``sigma = -s`` in the time unit of
-    :mod:`fegran.evolve` (heat-diffusion time): ``sigma > 0`` decays.  The
-    state is *stable* when every eigenvalue found has ``Re sigma > 0``.  On
-    the strip this pencil is stable below ``Delta_c`` (the k = 0 modes
-    included) and has one more unstable real eigenvalue for each lateral mode
-    that fits, ``Delta > j Delta_c``.  Checked against the time-dependent
-    code itself (tests): the growth rate of ``Yc`` in :mod:`fegran.evolve`
-    tends to ``-sigma`` as ``D`` grows, roughly like ``D/(D + D_0)``.  Real
-    crossings (the sign changes that matter at steady bifurcations) do not
-    depend on D; a complex pair crossing (Hopf) at finite D is not covered.
-
-Close packing: where the bound ``z >= 1`` is active (``z <= 1 + active_tol``)
-the perturbation ``dz`` is zero (the reduced space of ``vinewtonrsls``);
-those rows and columns of ``dz`` are removed before the solve.
-
-Eigenvalues are computed with Krylov-Schur and shift-and-invert (MUMPS LU,
-the pencils are indefinite and bordered) nearest a small negative target;
-when eigenvalues with ``Re sigma`` below the target are found, a second pass
-is centred on the most negative one to collect the rest of the unstable part.
-``n_unstable`` counts the unstable eigenvalues *found* (a lower bound when
-there are more than ``nev``).
-Eigenvectors carry their parity under the mirror ``eta -> 1 - eta`` (the
-pitchfork mode is odd).
+Two pencils ``A x = sigma B x`` about the problem's current state, both singular exactly where the
+bordered Newton matrix is: ``metric="psi"``, the paper's (F130) in 2D (for the 1D/2D comparison and for
+locating crossings), and ``metric="quasistatic"`` (default), the growth rates of the friction model in
+the limit D -> inf, (Q1)-(Q5).  The derivations, the close-packing rows and the eigensolver's passes are
+in docs/steady.md, section 4.
 """
 from __future__ import annotations
 
