@@ -1,4 +1,4 @@
-"""Logging and process-wide state of the command line and the figure modules (issue 13).
+"""Logging and process-wide state of the command line and the figure modules.
 
 fegran logs through its own logger only, adds its handler once however often
 ``main`` runs, leaves the root logger's level and handlers alone, and keeps

@@ -1,4 +1,4 @@
-"""The command-line contract of issue 2: ``fegran strip | stability | stability-curve``."""
+"""The command-line contract of ``fegran strip | stability | stability-curve``."""
 import json
 import math
 import subprocess

@@ -1,4 +1,4 @@
-"""The inertial model (issue 12, ``EvolveConfig(model="inertial")``): verification against independent numbers.
+"""The inertial model (``EvolveConfig(model="inertial")``): verification against independent numbers.
 
 (a) a sound wave in a closed uniform gas against the analytic dispersion relation
 (a cubic in sigma derived here in primitive variables, not from the model's forms);

@@ -1,4 +1,4 @@
-"""Inertial model in the science runs (issue 12): the steady test, SelectionStudy with the model, the stage."""
+"""Inertial model in the science runs: the steady test, SelectionStudy with the model, the stage."""
 import json
 
 import numpy as np

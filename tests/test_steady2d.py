@@ -1,4 +1,4 @@
-"""2D steady states (F20)-(F60): forms, bordered SNES, output, command line (issue 3, first part).
+"""2D steady states (F20)-(F60): forms, bordered SNES, output, command line.
 
 Each check compares with something computed independently: the 1D shooting
 solution (below threshold the 2D state *is* the strip), finite differences

@@ -1,4 +1,4 @@
-"""Weakly nonlinear analysis (issue 4): three independent computations of C must agree.
+"""Weakly nonlinear analysis: three independent computations of C must agree.
 
 * route (a): initial-value problems + quadrature, Wronskian solvability (F350/F360);
 * route (b): Chebyshev collocation, bordered (phi_0, mu_2) system, discrete Fredholm adjoint;

@@ -1,4 +1,4 @@
-r"""Timing of the whole bifurcation diagram (every pitchfork and branch, issue 15), serial and on 2 ranks.
+r"""Timing of the whole bifurcation diagram (every pitchfork and branch), serial and on 2 ranks.
 
 At L = 12500, f = 0.030 (Grossman), Delta 0.5 -> 3 on the default mesh of
 ``fegran continue`` (P1 48x16): :func:`fegran.continuation.diagram.bifurcation_diagram`

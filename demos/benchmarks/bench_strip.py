@@ -1,6 +1,6 @@
 """Benchmark of the 1D half: strip state + marginal stability, and the marginal curve.
 
-Targets (issue 2): strip + stability at one (L, f) well under 1 s after
+Targets: strip + stability at one (L, f) well under 1 s after
 start-up; the marginal curve for one L (40 points of f plus f1, f2) under a
 minute on one core.  Prints the measured seconds; run with the venv's python:
 

@@ -1,4 +1,4 @@
-"""``fegran phase-diagram``: the (L, f) phase diagram of the strip state (issue 11 section 4, ``docs/phase.md``).
+"""``fegran phase-diagram``: the (L, f) phase diagram of the strip state (``docs/phase.md``).
 
 ``fegran phase-diagram [--L-min 1e2 --L-max 1e6 --nL 30 --nf 24] [--crs grossman|jr] --out DIR --json``
 prints, per L value of the log grid (both ends included; the paper's L),

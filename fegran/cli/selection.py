@@ -1,4 +1,4 @@
-"""``fegran selection``: how many clusters nucleate, and which state is selected (issue 11, section 2).
+"""``fegran selection``: how many clusters nucleate, and which state is selected (``docs/selection.md``).
 
 Runs :class:`fegran.evolve.selection.SelectionStudy`: one time-dependent run
 from the strip plus seeded noise for every ``--deltas`` x ``--seeds``, until

@@ -1,4 +1,4 @@
-"""``fegran wnl`` and ``fegran wnl-curve``: the weakly nonlinear coefficients C, B (issue 4).
+"""``fegran wnl`` and ``fegran wnl-curve``: the weakly nonlinear coefficients C, B (``docs/wnl.md``).
 
 ``fegran wnl --L 12500 --f 0.03 --json`` prints C, B, kc, delta_c,
 bifurcation and yc_coefficient (= 2/(pi^2 B^(1/2)) when B > 0, else null) of

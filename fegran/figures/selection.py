@@ -1,4 +1,4 @@
-"""The cluster-selection figure: the nucleated cluster count against Delta (issue 11, section 2).
+"""The cluster-selection figure: the nucleated cluster count against Delta (``docs/selection.md``).
 
 Measured per seed (:mod:`fegran.evolve.selection`, the maximum count of each run), the count
 predicted by the fastest admissible mode ``m pi/Delta`` of the dispersion relation (both signs of
