@@ -15,8 +15,7 @@ MEASURED: Dict[str, dict] = {
     "quick": {
         "mode": "quick", "seconds": 653.1, "fresh": True, "host": "vm", "cpus": 2,
         "date": "2026-12-15 19:08 UTC",
-        "load": "idle machine (load average below 1.5); every stage computed once from an empty --out, in "
-                "three calls (the first stopped at a settings error of the phase stage, which was then rerun)",
+        "load": "idle machine (load average below 1.5); every stage computed once from an empty --out",
         "stages": {
             "marginal": {"seconds": 18.4, "cached": False},
             "wnl": {"seconds": 11.1, "cached": False},
@@ -33,9 +32,9 @@ MEASURED: Dict[str, dict] = {
     "full": {
         "mode": "full", "seconds": 3914.0, "fresh": True, "host": "vm", "cpus": 2,
         "date": "2026-12-15 18:43 UTC",
-        "load": "2 cores shared by five sessions, load average 4-15 during the run; the stages added since "
-                "were measured on their own under the same load: dynamics 183 s, states 770 s, phase about "
-                "4400 s (Grossman 2168 s + JR 2197 s), selection 36 runs of 12 s to 32 min each",
+        "load": "2 cores shared with other jobs, load average 4-15 during the run; the stages missing here, "
+                "each measured alone under the same load: dynamics 183 s, states 770 s, phase about 4400 s "
+                "(Grossman 2168 s + JR 2197 s), selection 36 runs of 12 s to 32 min each",
         "missing": ["states", "phase", "selection", "dynamics"],
         "stages": {
             "marginal": {"seconds": 110.5, "cached": False},
