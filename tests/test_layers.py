@@ -2,8 +2,8 @@
 
 Every module under fegran/ is parsed (ast: module-level and function-level imports, relative ones
 resolved); an import from a higher layer, an import between the two packages of one layer, a cycle
-between subpackages, or an import of a module that does not exist fails.  No module is imported, so
-the test needs no dolfinx.
+between subpackages, a cycle between the modules of one subpackage, or an import of a module that does
+not exist fails.  No module is imported, so the test needs no dolfinx.
 """
 import ast
 from pathlib import Path
@@ -42,6 +42,7 @@ def imports_of(path: Path):
     name = module_name(path)
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     out = []
+    known = modules()
     for node in ast.walk(ast.parse(path.read_text(), str(path))):
         if isinstance(node, ast.Import):
             out += [(node.lineno, a.name) for a in node.names if a.name.split(".")[0] == "fegran"]
@@ -54,7 +55,6 @@ def imports_of(path: Path):
                 mod = node.module or ""
             if mod.split(".")[0] != "fegran":
                 continue
-            known = modules()
             for a in node.names:         # "from fegran.x import y": y may be a module
                 sub = f"{mod}.{a.name}"
                 out.append((node.lineno, sub if sub in known else mod))
@@ -130,6 +130,47 @@ def test_no_cycle_between_subpackages():
         visit(n, [])
 
 
+def _find_cycle(graph):
+    """One cycle of the directed ``graph`` (``{node: set of nodes}``) as a list of nodes, or None."""
+    state, stack = {}, []
+
+    def visit(n):
+        state[n] = 1
+        stack.append(n)
+        for k in sorted(graph.get(n, ())):
+            if state.get(k) == 1:
+                return stack[stack.index(k):] + [k]
+            if state.get(k) is None:
+                found = visit(k)
+                if found:
+                    return found
+        stack.pop()
+        state[n] = 2
+        return None
+
+    for n in sorted(graph):
+        if state.get(n) is None:
+            found = visit(n)
+            if found:
+                return found
+    return None
+
+
+def test_no_cycle_inside_a_subpackage():
+    """The modules of one subpackage import each other without a cycle (a package's ``__init__`` counts as
+    a module: a submodule that imports from its own package's ``__init__`` closes a cycle)."""
+    graph = {}
+    for m, p in modules().items():
+        me = package_of(m)
+        if me == "":
+            continue
+        for _, mod in imports_of(p):
+            if mod != m and package_of(mod) == me and mod in modules():
+                graph.setdefault(m, set()).add(mod)
+    cycle = _find_cycle(graph)
+    assert cycle is None, "import cycle inside a subpackage: " + " -> ".join(cycle)
+
+
 def test_the_checker_sees_a_violation(tmp_path, monkeypatch):
     """The checks above would fail on an upward import (in a function) and on a relative one."""
     pkg = tmp_path / "fegran"
@@ -144,6 +185,20 @@ def test_the_checker_sees_a_violation(tmp_path, monkeypatch):
     monkeypatch.setitem(globals(), "ROOT", pkg)
     with pytest.raises(AssertionError, match=r"(?s)base/io.py:2.*base/mesh.py:1"):
         test_imports_go_down_the_layers()
+
+
+def test_the_checker_sees_a_cycle_inside_a_subpackage(tmp_path, monkeypatch):
+    """A module-level import one way and a function-level import back is a cycle."""
+    pkg = tmp_path / "fegran"
+    (pkg / "base").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "base" / "__init__.py").write_text("__all__ = []\n")
+    (pkg / "base" / "a.py").write_text("from fegran.base.b import g\n")
+    (pkg / "base" / "b.py").write_text("def g():\n    from fegran.base import a\n")
+    (pkg / "base" / "c.py").write_text("from fegran.base.a import x\n")
+    monkeypatch.setitem(globals(), "ROOT", pkg)
+    with pytest.raises(AssertionError, match=r"fegran\.base\.a -> fegran\.base\.b -> fegran\.base\.a"):
+        test_no_cycle_inside_a_subpackage()
 
 
 def test_no_flat_modules():
