@@ -1,47 +1,10 @@
-r"""Deflated Newton for the steady problem: find steady states distinct from those already known.
+"""Deflated Newton for the steady problem: find steady states distinct from those already known.
 
-Deflation (Farrell, Birkisson & Funke, 2015; the method of FEniCS defcon).
-With known solutions ``r_1 .. r_k`` of ``F(u) = 0`` the *deflated* residual
-
-.. math::  G(u) = M(u)\,F(u), \qquad
-           M(u) = \prod_i \Big(\frac{1}{\|u - r_i\|^p} + s\Big)                   \qquad (D1)
-
-has the same roots as ``F`` except the ``r_i`` (there ``M -> inf`` faster
-than ``F -> 0``), so Newton on ``G`` from the same start cannot return to a
-known state.  Newton's matrix of ``G`` is ``M J + F (dM/du)^T``, a rank-one
-update of ``M J``; by Sherman-Morrison the deflated step is the *undeflated*
-step ``du = -J^{-1} F`` times one number,
-
-.. math::  du_G = \tau\,du, \qquad \tau = \frac{1}{1 - M^{-1}\,dM/du\cdot du}.    \qquad (D2)
-
-So deflation needs no new linear algebra: :class:`DeflatedSolver` is the
-bordered SNES of :class:`~fegran.steady.solver.SteadySolver` (every preset,
-the bound ``z >= 1``, MPI) with a line-search *pre-check* that scales SNES's
-direction by ``tau`` (PETSc's direction is ``y = J^{-1} F = -du``).  A
-backtracking search on the undeflated ``||F||`` fights the deflation (measured:
-it stops at the first step), so a solve tries, from the same start, the
-line searches of :data:`STRATEGIES` in turn: full deflated steps
-(``basic``), PETSc's ``l2`` search and half steps.  Which one works depends
-on the start (measured, 16 x 6 per unit, the strip deflated, starts
-strip + A mode 1 with A = 0.1, 0.3, 1, 3: at Delta = 2 full steps find the
-states; at Delta = 3 full steps converge from none of the four, ``l2`` from
-two and half steps from three, to different states).
-
-The norm.  ``u`` is the density ``n = 1/z`` (the cluster, ``z ~ 1``, and the
-gas, ``z ~ 100``, then weigh alike), in the lumped L2 norm of the reference
-square, relative to the known state:
-
-.. math::  \|u - r_i\| = \Big(\sum_j W_j (1/z_j - 1/r_{ij})^2\Big)^{1/2} \Big/ \Big(\sum_j W_j r_{ij}^{-2}\Big)^{1/2}   \qquad (D3)
-
-(mesh-independent; 1 means "as different as the state is large").  The
-multiplier ``lam`` is not deflated: it is a function of ``z`` at a solution
-(F40), so two states with equal ``z`` are the same state.  Defaults ``p = 2,
-s = 1`` (defcon's).
-
-A converged SNES iterate is accepted only if it is a solution of ``F`` (the
-undeflated SNES test) *and* at distance (D3) above ``same_tol`` from every
-known state; otherwise :class:`ConvergenceError` (near a known root ``F`` is
-small too, and SNES's absolute test can fire before deflation pushes away).
+The deflated residual (D1) of Farrell, Birkisson & Funke (defcon's method), applied as the
+Sherman-Morrison scaling (D2) of each Newton step in a SNES line-search pre-check on the bordered
+system of :class:`~fegran.steady.solver.SteadySolver` (every preset, the bound ``z >= 1``, MPI), in the
+density norm (D3); the line searches tried in turn and the acceptance test are in docs/states.md,
+section 3.
 """
 from __future__ import annotations
 

@@ -1,46 +1,12 @@
-r"""Every symmetry-breaking pitchfork of the strip in a Delta window: the 1D prediction and the 2D crossing.
+"""Every symmetry-breaking pitchfork of the strip in a Delta window: the 1D prediction and the 2D crossing.
 
-On the strip the lateral modes of the linearised problem separate: the
-psi-metric eigenvalue of ``phi = Y(x) cos(m pi y/Delta)`` is
-
-.. math::  \sigma_m(\Delta) = \sigma_{\min}^{1D} + (m\pi/\Delta)^2      \qquad (F130)
-
-(:func:`fegran.steady.stability.strip_lateral_sigma`), so mode ``m`` enters
-the unstable band ``k < k_c`` (``k_c^2 = -sigma_min``) at
-
-.. math::  \Delta_m = m\pi/k_c = m\,\Delta_c,                              \qquad (P1)
-
-the m-th pitchfork: the strip loses one more stable direction at every
-``Delta_m``.  fegran takes ``Delta_m`` from the 1D spectrum
-(:func:`fegran.strip.stability.solve_stability`) and *confirms* it on the 2D
-problem: the zero of the 2D eigenvalue of the lateral mode ``m``, found by a
-Brent search in Delta on the strip branch (Newton at each trial value), with
-the psi-metric pencil of :class:`~fegran.steady.stability.LinearStability`,
-whose ``A`` is the bordered Newton matrix (so the discrete zero is the
-discrete pitchfork).
-
-Which eigenvalue is mode ``m``: parity under the mirror ``y -> Delta - y``
-separates odd from even ``m`` only, so fegran identifies the mode by its
-*lateral wavenumber*: the lumped-L2 projections of the eigenvector on
-``cos(j pi eta)``, j = 0, 1, ...; mode ``m`` is the lowest real eigenvalue
-whose largest projection is ``j = m`` (:func:`lateral_index`).
-
-Near ``Delta_m`` the strip's Newton matrix is singular in the mode-m
-direction: a Newton step amplifies the round-off mode-m part of the residual
-by ``1/sigma_m`` and the line search stalls (measured: residual stuck at
-2e-10 for 50 iterations).  Inside the bracket the strip is therefore solved
-with the border (A4) of :class:`~fegran.continuation.equations.SymmetryEquation`
-built from the mode-m eigenvector ``b`` and the functional ``c . z`` with
-``c = cos(m pi eta)`` (lumped): the discrete strip has no ``cos(m pi eta)``
-component (it repeats the pattern of one cell row, mirrored, and the lumped
-sums of ``cos(m pi eta)`` over equally spaced rows vanish for ``m < 2 ny``),
-so the bordered iteration converges to the same strip, regularly.
-
-Typical use::
+Mode ``m`` goes unstable at ``Delta_m = m Delta_c`` (P1) by the 1D spectrum; each is confirmed on the 2D
+problem as the zero of the psi-metric eigenvalue of lateral mode ``m`` (identified by its lateral
+wavenumber, :func:`lateral_index`), the singular strip solve bordered by (A4) inside the bracket
+(docs/states.md, section 1)::
 
     problem = SteadyProblem(12500, 0.030, 0.5, nx=24, ny=24)
     pfs = locate_pitchforks(problem, delta_max=2.7)
-    [(pf.m, pf.delta_1d, pf.delta) for pf in pfs]
 """
 from __future__ import annotations
 
