@@ -171,17 +171,23 @@ def test_no_cycle_inside_a_subpackage():
     assert cycle is None, "import cycle inside a subpackage: " + " -> ".join(cycle)
 
 
+def _fake_package(root, files):
+    """A fegran tree under ``root`` with ``files`` (path -> text); every folder gets an ``__init__.py``."""
+    pkg = root / "fegran"
+    for name, text in {"__init__.py": "", **files}.items():
+        f = pkg / name
+        f.parent.mkdir(parents=True, exist_ok=True)
+        if not (f.parent / "__init__.py").exists():
+            (f.parent / "__init__.py").write_text("__all__ = []\n")
+        f.write_text(text)
+    return pkg
+
+
 def test_the_checker_sees_a_violation(tmp_path, monkeypatch):
     """The checks above would fail on an upward import (in a function) and on a relative one."""
-    pkg = tmp_path / "fegran"
-    (pkg / "base").mkdir(parents=True)
-    (pkg / "strip").mkdir()
-    (pkg / "__init__.py").write_text("")
-    (pkg / "base" / "__init__.py").write_text("__all__ = []\n")
-    (pkg / "strip" / "__init__.py").write_text("__all__ = []\n")
-    (pkg / "strip" / "shooting.py").write_text("")
-    (pkg / "base" / "io.py").write_text("def f():\n    from fegran.strip import shooting\n")
-    (pkg / "base" / "mesh.py").write_text("from ..strip.shooting import x\n")
+    pkg = _fake_package(tmp_path, {"strip/shooting.py": "",
+                                   "base/io.py": "def f():\n    from fegran.strip import shooting\n",
+                                   "base/mesh.py": "from ..strip.shooting import x\n"})
     monkeypatch.setitem(globals(), "ROOT", pkg)
     with pytest.raises(AssertionError, match=r"(?s)base/io.py:2.*base/mesh.py:1"):
         test_imports_go_down_the_layers()
@@ -189,13 +195,9 @@ def test_the_checker_sees_a_violation(tmp_path, monkeypatch):
 
 def test_the_checker_sees_a_cycle_inside_a_subpackage(tmp_path, monkeypatch):
     """A module-level import one way and a function-level import back is a cycle."""
-    pkg = tmp_path / "fegran"
-    (pkg / "base").mkdir(parents=True)
-    (pkg / "__init__.py").write_text("")
-    (pkg / "base" / "__init__.py").write_text("__all__ = []\n")
-    (pkg / "base" / "a.py").write_text("from fegran.base.b import g\n")
-    (pkg / "base" / "b.py").write_text("def g():\n    from fegran.base import a\n")
-    (pkg / "base" / "c.py").write_text("from fegran.base.a import x\n")
+    pkg = _fake_package(tmp_path, {"base/a.py": "from fegran.base.b import g\n",
+                                   "base/b.py": "def g():\n    from fegran.base import a\n",
+                                   "base/c.py": "from fegran.base.a import x\n"})
     monkeypatch.setitem(globals(), "ROOT", pkg)
     with pytest.raises(AssertionError, match=r"fegran\.base\.a -> fegran\.base\.b -> fegran\.base\.a"):
         test_no_cycle_inside_a_subpackage()
