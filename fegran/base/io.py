@@ -1,12 +1,8 @@
-"""Output: XDMF and VTK fields on the physical box, JSON tables, gmsh mesh conversion; all writes atomic.
+"""Output: XDMF and VTK fields on the physical box, gmsh mesh conversion; all writes atomic.
 
-*Atomic* means a reader never sees a half-written file: every file is written
-under a temporary name in the target directory and renamed into place
-(``os.replace`` is atomic on POSIX) only when complete.  An XDMF file is a pair
-(``name.xdmf`` + ``name.h5``) and the ``.xdmf`` names its ``.h5``, so the pair
-is written into a temporary *directory* under its final names and the two
-files are moved, ``.h5`` first: the ``.xdmf`` appears last, when everything it
-points to exists.
+Every file is written through :mod:`fegran.base.atomic`; an XDMF pair (``name.xdmf`` naming its
+``name.h5``) is written into a temporary directory and moved into place ``.h5`` first, so the
+``.xdmf`` appears when everything it points to exists.
 
 Fields are written with dolfinx's ``XDMFFile`` (the writer common to dolfinx
 0.5 and 0.9; Debian 12's dolfinx has no ADIOS2).  The solver works on the
@@ -27,9 +23,8 @@ The same state as VTK (:func:`write_vtk`, from the same
 series (the snapshots of ``fegran evolve``): :class:`VTKSeries`, a ``.pvd``
 collection of such files, read with ``pyvista.get_reader``.
 
-This module depends on no other fegran module (it only needs duck-typed
-problem objects), so every layer may use it, including the solver, which
-saves its last iterate here when it fails.
+It imports only base modules (problems are duck-typed), so every layer may
+use it, including the solver, which saves its last iterate here when it fails.
 """
 from __future__ import annotations
 
@@ -172,15 +167,9 @@ def read_fields(path: PathLike) -> Tuple[np.ndarray, np.ndarray, Dict[str, np.nd
 
 
 # --------------------------------------------------------------------------- VTK
-# VTK XML files written by fegran itself from ``dolfinx.plot``'s mesh data
-# (``dolfinx_compat.vtk_mesh``: owned cells, local dof numbering; the same in
-# dolfinx 0.5 and 0.9).  Why not ``dolfinx.io.VTKFile``: it always writes a
-# ``.pvd`` + ``.pvtu`` + pieces (even serially, so ``pyvista.read`` never sees a
-# plain ``.vtu``), in place (not atomically), the ``.pvd`` only when the file is
-# closed, and (0.5 and 0.9) the values as 16-digit decimal text, which does
-# not round-trip a double.  Here: inline base64
-# binary (Float64 values, bit-exact), a plain ``.vtu`` serially, a ``.pvtu`` with
-# one ``.vtu`` piece per rank under MPI, and ``.pvd`` collections for series.
+# Written by fegran from dolfinx.plot's mesh data, not by dolfinx.io.VTKFile: that one never writes a
+# plain .vtu, writes in place, and stores values as 16-digit text (no round trip of a double); here
+# base64 Float64 (bit-exact), a .vtu serially, a .pvtu with one piece per rank, .pvd for series.
 _VTK_HEADER = ('<?xml version="1.0"?>\n<VTKFile type="{type}" version="1.0" byte_order="LittleEndian" '
                'header_type="UInt64">\n')
 _VTK_TYPES = {np.dtype("float64"): "Float64", np.dtype("int64"): "Int64", np.dtype("uint8"): "UInt8"}
