@@ -7,9 +7,9 @@ state plus the critical mode with amplitude A = 3, so Newton has a genuine 2D
 transient to remove (4-5 iterations) on every mesh; the answer is the strip
 state, so every run is also checked (``lam`` against shooting).
 
-Linear solvers (presets of :mod:`fegran.steady.solver`, all switchable by PETSc
-options): MUMPS LU of the full bordered matrix, and GMRES with a Schur
-fieldsplit whose z block is one AMG V-cycle (hypre BoomerAMG, PETSc GAMG).
+Linear solvers (presets of :mod:`fegran.steady.presets`, all switchable by PETSc
+options): MUMPS LU of the full bordered matrix, and GMRES preconditioned by
+the border eliminated around one AMG V-cycle (hypre BoomerAMG, PETSc GAMG).
 Each configuration runs with 1 and 2 MPI ranks (``mpirun -n``); the growth
 exponent ``b`` of ``seconds ~ dofs^b`` is fitted over the meshes.
 

@@ -106,7 +106,7 @@ def vtk_mesh(V):
     return dolfinx.plot.vtk_mesh(V)
 
 
-# -- used by fegran.steady.solver ----------------------------------------------------
+# -- used by fegran.steady.systems ---------------------------------------------------
 def sparsity_graph(a):
     """Finalised sparsity pattern of the compiled bilinear form ``a``: ``(offsets, columns)``.
 
@@ -175,7 +175,7 @@ def geometry_dofmap(mesh) -> np.ndarray:
     return np.asarray(dm)
 
 
-# -- used by fegran.steady.problem / fegran.steady.solver: the multiplier as a real space ----
+# -- used by fegran.steady.problem / fegran.steady.systems: the multiplier as a real space ---
 def has_real_space() -> bool:
     """Whether :func:`real_function_space` can make a space on this stack."""
     if OLD:
