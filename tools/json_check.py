@@ -82,7 +82,7 @@ rp.reproduce(out / "core", mode="tiny",
              only=["marginal", "wnl", "steady", "evolve", "fig3", "coarsening", "fig2_compare"])
 rp.reproduce(out / "dynamics", mode="quick", only=["dynamics"])
 from fegran.reproduce.cache import Context
-from fegran.reproduce.%(inertial)s import stage_inertial
+from fegran.reproduce.inertial import stage_inertial
 settings = {"inertial": {"delta": 2.0, "nx": 4, "seeds": 1, "taus": [1000.0], "t_end": 6e4, "jr": False,
                          "disp_cells": 40, "refine": {"nx": 6, "seeds": 1, "taus": []}}}
 res = stage_inertial(Context(out=out / "inertial", mode="tiny", settings=settings))
@@ -126,8 +126,7 @@ def run(label: str, only=None) -> None:
     if not only or "api" in only:
         shutil.rmtree(WORK, ignore_errors=True)
         WORK.mkdir(parents=True)
-        mod = "inertial" if (ROOT / "fegran/reproduce/inertial.py").exists() else "stage_inertial"
-        p = subprocess.run(["nice", "-n", "10", PY, "-c", API_SCRIPT % {"inertial": mod}, str(WORK)],
+        p = subprocess.run(["nice", "-n", "10", PY, "-c", API_SCRIPT, str(WORK)],
                            capture_output=True, text=True, cwd=WORK, env=env())
         files = {str(f.relative_to(WORK)): json.loads(f.read_text()) for f in sorted(WORK.rglob("*.json"))
                  if f.name in ("report.json", "durations.json", "inertial.json") or "selection" in f.parts
