@@ -7,7 +7,7 @@
 
 Every command runs in the same scratch folder, so the paths in the JSON are equal between runs.  The
 comparison is exact (floats compared as written) apart from the keys in ``TIMING_KEYS`` (wall times,
-dates, host) which are dropped wherever they appear.
+dates, host) which are dropped wherever they appear; runs under mpirun are compared to ``MPI_RTOL``.
 """
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ WORK = Path(os.environ.get("FEGRAN_JSON_WORK", str(STORE / "work")))
 
 #: keys that hold measured times or where and when a run happened: dropped before comparing
 TIMING_KEYS = {"seconds", "_seconds", "wall_time", "wall", "wall_this_call", "steps_per_second", "date",
-               "host", "seconds_checks", "seconds_total", "timings", "wall_seconds", "time_per_step", "seconds_per_step", "elapsed"}
+               "host", "seconds_checks", "seconds_total", "timings", "wall_seconds", "search_seconds", "time_per_step", "seconds_per_step", "elapsed"}
 
 W = str(WORK)
 #: name -> argv after ``fegran`` (all with --json; small meshes: the machine is shared)
@@ -149,17 +149,25 @@ def strip_timings(o):
     return o
 
 
-def diff(a, b, path="", out=None):
+#: runs under mpirun are not bit-reproducible (main against main: 1e-10 relative in the Newton residuals,
+#: the last one at round-off): their floats are compared to this relative and absolute tolerance
+MPI_RTOL, MPI_ATOL = 1e-8, 1e-10
+
+
+def diff(a, b, path="", out=None, tol=False):
     out = [] if out is None else out
     if isinstance(a, dict) and isinstance(b, dict):
         for k in sorted(set(a) | set(b)):
             if k not in a or k not in b:
                 out.append(f"{path}/{k}: only in {'after' if k in b else 'before'}")
             else:
-                diff(a[k], b[k], f"{path}/{k}", out)
+                diff(a[k], b[k], f"{path}/{k}", out, tol)
     elif isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
         for i, (x, y) in enumerate(zip(a, b)):
-            diff(x, y, f"{path}[{i}]", out)
+            diff(x, y, f"{path}[{i}]", out, tol)
+    elif (tol and isinstance(a, float) and isinstance(b, float)
+          and abs(a - b) <= MPI_RTOL * max(abs(a), abs(b)) + MPI_ATOL):
+        pass
     elif a != b:
         out.append(f"{path}: {a!r:.120} != {b!r:.120}")
     return out
@@ -174,8 +182,9 @@ def compare(a: str, b: str) -> int:
             print(f"{n}: missing in {'before' if not fa.exists() else 'after'}")
             bad += 1
             continue
-        d = diff(strip_timings(json.loads(fa.read_text())), strip_timings(json.loads(fb.read_text())))
-        print(f"{n}: {'identical' if not d else f'{len(d)} differences'}")
+        mpi = n[:-len(".json")] in MPI_COMMANDS
+        d = diff(strip_timings(json.loads(fa.read_text())), strip_timings(json.loads(fb.read_text())), tol=mpi)
+        print(f"{n}: {'identical' if not d else f'{len(d)} differences'}{' (to MPI_RTOL, MPI_ATOL)' if mpi else ''}")
         for line in d[:20]:
             print("   ", line)
         bad += bool(d)
