@@ -121,7 +121,7 @@ def test_one_error_contract(method):
 
 def test_f_star_is_method_independent():
     """The one f* finder (Delta_c(f*) = 1.28) on FE and on collocation sigma: the same two area fractions
-    (the README's f* = 0.023152 and 0.034636), and Delta_c there is 1.28 by the independent shooting."""
+    (docs/wnl.md's f* = 0.023152 and 0.034636), and Delta_c there is 1.28 by the independent shooting."""
     crs = get_crs("grossman")
     iv = instability_interval(L_PAPER, crs, method="chebyshev")
     f_ch = delta_c_crossings(L_PAPER, 1.28, crs, method="chebyshev", interval=iv)

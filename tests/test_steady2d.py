@@ -1,4 +1,4 @@
-"""2D steady states (F20)-(F60): forms, bordered SNES, output, command line (issue 3, first part).
+"""2D steady states (F20)-(F60): forms, bordered SNES, output, command line.
 
 Each check compares with something computed independently: the 1D shooting
 solution (below threshold the 2D state *is* the strip), finite differences
@@ -25,7 +25,8 @@ from fegran.base.errors import ConvergenceError, ParameterError
 from fegran.base.io import msh_to_xdmf, read_fields, read_json, read_mesh, write_state
 from fegran.base.mesh import grade
 from fegran.steady.problem import SteadyProblem
-from fegran.steady.solver import SteadySolver, amplitude_scalar
+from fegran.steady.scalars import amplitude_scalar
+from fegran.steady.solver import SteadySolver
 from conftest import json_failure
 
 #: the checks of the real-space multiplier run where the stack has one (dolfinx >= 0.9 with scifem)

@@ -19,7 +19,7 @@ from fegran.api.parameters import Parameters
 from fegran.api.results import BranchResult, StateSetResult, SteadyResult
 from fegran.base.errors import ConvergenceError, ParameterError, require_delta, require_positive
 
-#: the linear-solver presets of the bordered Newton system (fegran.steady.solver.PRESETS)
+#: the linear-solver presets of the bordered Newton system (fegran.steady.presets.PRESETS)
 SOLVERS = ("lu", "gmres-gamg", "gmres-hypre")
 #: the broken branches traced from the pitchfork
 BRANCHES = {"both": (+1, -1), "plus": (+1,), "minus": (-1,), "none": ()}
@@ -58,7 +58,8 @@ def steady(p: Parameters, nx: int = 64, ny: int = 32, degree: int = 1, beta: flo
     :class:`~fegran.base.errors.ConvergenceError` (its ``result``: the failure's answer, also written
     to ``out``).  ``fegran steady``.
     """
-    from fegran.base.io import read_mesh, state_functions, vtk_path, write_json, write_state, write_vtk
+    from fegran.base.io import read_mesh, state_functions, vtk_path, write_state, write_vtk
+    from fegran.base.jsonutil import write_json_atomic
     from fegran.steady import SteadyProblem, SteadySolver, check_multiplier
 
     t0 = time.perf_counter()
@@ -94,7 +95,7 @@ def steady(p: Parameters, nx: int = 64, ny: int = 32, degree: int = 1, beta: flo
         if out is not None:            # the directory describes this (failed) run, nothing else
             d["files"] = {"failed_iterate": e.path, "summary": str(Path(out) / "steady.json")}
             d["removed_previous"] = stale
-            write_json(Path(out) / "steady.json", d, comm=comm)
+            write_json_atomic(Path(out) / "steady.json", d, comm=comm)
         e.result = SteadyResult(d, problem)
         raise
     d = problem.diagnostics()
@@ -111,7 +112,7 @@ def steady(p: Parameters, nx: int = 64, ny: int = 32, degree: int = 1, beta: flo
         write_state(o / "steady.xdmf", problem, functions=fields)
         if vtk:
             write_vtk(o / "steady", problem, functions=fields)
-        write_json(o / "steady.json", d, comm=comm)
+        write_json_atomic(o / "steady.json", d, comm=comm)
     return SteadyResult(d, problem, solve=res)
 
 
@@ -156,7 +157,8 @@ def continuation(p: Parameters, delta_stop: float, nx: int = 48, ny: int = 16, d
     a branch stopped at the smallest step (the command's exit code 3).  ``fegran continue``.
     """
     from fegran.continuation.driver import DeltaContinuation
-    from fegran.base.io import remove_vtk, state_functions, write_json, write_state, write_vtk
+    from fegran.base.io import remove_vtk, state_functions, write_state, write_vtk
+    from fegran.base.jsonutil import write_json_atomic
     from fegran.steady import SteadyProblem
     from fegran.strip.stability import solve_stability
 
@@ -234,7 +236,7 @@ def continuation(p: Parameters, delta_stop: float, nx: int = 48, ny: int = 16, d
         d["files"] = files
     d["seconds"] = time.perf_counter() - t0
     if out is not None:
-        write_json(Path(out) / "branch.json", d, comm=comm)
+        write_json_atomic(Path(out) / "branch.json", d, comm=comm)
     return BranchResult(d, res, driver, failed)
 
 
@@ -260,7 +262,8 @@ def states(p: Parameters, nx: int = 16, ny: int = 16, degree: int = 1, beta: flo
     :class:`~fegran.base.errors.ConvergenceError` (its ``result``: the failure's answer).
     ``fegran states``.
     """
-    from fegran.base.io import state_functions, write_json, write_state, write_vtk
+    from fegran.base.io import state_functions, write_state, write_vtk
+    from fegran.base.jsonutil import write_json_atomic
     from fegran.continuation.states import StateSearch
     from fegran.steady import SteadyProblem
 
@@ -292,7 +295,7 @@ def states(p: Parameters, nx: int = 16, ny: int = 16, degree: int = 1, beta: flo
                  attempts=search.attempts, seconds=time.perf_counter() - t0)
         if out is not None:
             d["files"] = {"summary": str(Path(out) / "states.json")}
-            write_json(Path(out) / "states.json", d, comm=comm)
+            write_json_atomic(Path(out) / "states.json", d, comm=comm)
         e.result = StateSetResult(d, None, search)
         raise
     tol = delta / ny                     # a cluster within one cell of a wall is a corner cluster
@@ -312,5 +315,5 @@ def states(p: Parameters, nx: int = 16, ny: int = 16, degree: int = 1, beta: flo
         d["files"] = files
     d["seconds"] = time.perf_counter() - t0
     if out is not None:
-        write_json(Path(out) / "states.json", d, comm=comm)
+        write_json_atomic(Path(out) / "states.json", d, comm=comm)
     return StateSetResult(d, res, search)

@@ -1,12 +1,8 @@
-"""Output: XDMF and VTK fields on the physical box, JSON tables, gmsh mesh conversion; all writes atomic.
+"""Output: XDMF and VTK fields on the physical box, gmsh mesh conversion; all writes atomic.
 
-*Atomic* means a reader never sees a half-written file: every file is written
-under a temporary name in the target directory and renamed into place
-(``os.replace`` is atomic on POSIX) only when complete.  An XDMF file is a pair
-(``name.xdmf`` + ``name.h5``) and the ``.xdmf`` names its ``.h5``, so the pair
-is written into a temporary *directory* under its final names and the two
-files are moved, ``.h5`` first: the ``.xdmf`` appears last, when everything it
-points to exists.
+Every file is written through :mod:`fegran.base.atomic`; an XDMF pair (``name.xdmf`` naming its
+``name.h5``) is written into a temporary directory and moved into place ``.h5`` first, so the
+``.xdmf`` appears when everything it points to exists.
 
 Fields are written with dolfinx's ``XDMFFile`` (the writer common to dolfinx
 0.5 and 0.9; Debian 12's dolfinx has no ADIOS2).  The solver works on the
@@ -27,9 +23,8 @@ The same state as VTK (:func:`write_vtk`, from the same
 series (the snapshots of ``fegran evolve``): :class:`VTKSeries`, a ``.pvd``
 collection of such files, read with ``pyvista.get_reader``.
 
-This module depends on no other fegran module (it only needs duck-typed
-problem objects), so every layer may use it, including the solver, which
-saves its last iterate here when it fails.
+It imports only base modules (problems are duck-typed), so every layer may
+use it, including the solver, which saves its last iterate here when it fails.
 """
 from __future__ import annotations
 
@@ -50,18 +45,12 @@ import dolfinx.fem
 import dolfinx.io
 
 from fegran.base.dolfinx_compat import function_space, xdmf_write_function
-from fegran.base.atomic import atomic_path, write_text
-from fegran.base.jsonutil import jsonable as _jsonable
+from fegran.base.atomic import write_text
 
 PathLike = Union[str, os.PathLike]
 
 
-# --------------------------------------------------------------------------- atomic files
-def write_json(path: PathLike, obj: Any, comm: Optional[MPI.Comm] = None) -> Path:
-    """Write ``obj`` as strict JSON (NaN/inf become null), atomically; rank 0 writes."""
-    return write_text(path, json.dumps(_jsonable(obj), indent=2, allow_nan=False) + "\n", comm)
-
-
+# --------------------------------------------------------------------------- JSON
 def read_json(path: PathLike) -> Any:
     return json.loads(Path(path).read_text())
 
@@ -191,15 +180,9 @@ def read_fields(path: PathLike) -> Tuple[np.ndarray, np.ndarray, Dict[str, np.nd
 
 
 # --------------------------------------------------------------------------- VTK
-# VTK XML files written by fegran itself from ``dolfinx.plot``'s mesh data
-# (``dolfinx_compat.vtk_mesh``: owned cells, local dof numbering; the same in
-# dolfinx 0.5 and 0.9).  Why not ``dolfinx.io.VTKFile``: it always writes a
-# ``.pvd`` + ``.pvtu`` + pieces (even serially, so ``pyvista.read`` never sees a
-# plain ``.vtu``), in place (not atomically), the ``.pvd`` only when the file is
-# closed, and (0.5 and 0.9) the values as 16-digit decimal text, which does
-# not round-trip a double.  Here: inline base64
-# binary (Float64 values, bit-exact), a plain ``.vtu`` serially, a ``.pvtu`` with
-# one ``.vtu`` piece per rank under MPI, and ``.pvd`` collections for series.
+# Written by fegran from dolfinx.plot's mesh data, not by dolfinx.io.VTKFile: that one never writes a
+# plain .vtu, writes in place, and stores values as 16-digit text (no round trip of a double); here
+# base64 Float64 (bit-exact), a .vtu serially, a .pvtu with one piece per rank, .pvd for series.
 _VTK_HEADER = ('<?xml version="1.0"?>\n<VTKFile type="{type}" version="1.0" byte_order="LittleEndian" '
                'header_type="UInt64">\n')
 _VTK_TYPES = {np.dtype("float64"): "Float64", np.dtype("int64"): "Int64", np.dtype("uint8"): "UInt8"}
@@ -302,12 +285,6 @@ def _pvd_text(datasets) -> str:
     return "".join(out)
 
 
-def _write_text(path: Path, text: str) -> None:
-    """Write one file atomically from this rank alone."""
-    with atomic_path(path) as tmp:
-        tmp.write_text(text)
-
-
 def _piece_re(stem: str):
     import re
     return re.compile(re.escape(stem) + r"_p(\d+)\.vtu$")
@@ -334,16 +311,16 @@ def write_vtk_functions(path: PathLike, functions, comm: MPI.Comm, t: Optional[f
     pieces = _piece_re(base.name)
     if comm.size == 1:
         target = base.with_name(base.name + ".vtu")
-        _write_text(target, _vtu_text(*piece, t=t))
+        write_text(target, _vtu_text(*piece, t=t))
         stale = [base.with_name(base.name + ".pvtu")] + [p for p in base.parent.iterdir() if pieces.match(p.name)]
     else:
         target = base.with_name(base.name + ".pvtu")
         mine = base.with_name(f"{base.name}_p{comm.rank}.vtu")
-        _write_text(mine, _vtu_text(*piece, t=t))
+        write_text(mine, _vtu_text(*piece, t=t))
         comm.barrier()                                  # all pieces exist before the file that names them
         stale = []
         if comm.rank == 0:
-            _write_text(target, _pvtu_text([f"{base.name}_p{r}.vtu" for r in range(comm.size)], names))
+            write_text(target, _pvtu_text([f"{base.name}_p{r}.vtu" for r in range(comm.size)], names))
             stale = [base.with_name(base.name + ".vtu")] + [
                 p for p in base.parent.iterdir() if (m := pieces.match(p.name)) and int(m.group(1)) >= comm.size]
     if comm.rank == 0:
@@ -439,7 +416,7 @@ class VTKSeries:
         target = write_vtk_functions(self.dir / f"{self.path.stem}_{k:06d}", functions, self.comm, t=float(t))
         self.datasets.append((float(t), os.path.relpath(target, self.path.parent)))
         if self.comm.rank == 0:
-            _write_text(self.path, _pvd_text(self.datasets))
+            write_text(self.path, _pvd_text(self.datasets))
         self.comm.barrier()
         return target
 
@@ -482,7 +459,7 @@ def read_mesh(path: PathLike, comm: MPI.Comm = MPI.COMM_WORLD, name: str = "Grid
         return f.read_mesh(name=name)
 
 
-__all__ = ["atomic_path", "write_json", "read_json", "write_state", "read_fields", "physical_geometry",
+__all__ = ["read_json", "write_state", "read_fields", "physical_geometry",
            "state_functions", "write_vtk", "write_vtk_functions", "vtk_piece", "vtk_path", "remove_vtk", "VTKSeries",
            "remove_vtk_series",
            "msh_to_xdmf", "read_mesh"]

@@ -12,7 +12,7 @@ object (:meth:`Options.active`) and are removed afterwards.  So
 * the database never holds a default that an earlier solver left behind.
 
 Options that PETSc reads late (MUMPS's ``mat_mumps_icntl_*`` at the first
-factorisation, the AMG of :class:`fegran.steady.solver.BorderedAMG` at every
+factorisation, the AMG of :class:`fegran.steady.bordered_amg.BorderedAMG` at every
 Jacobian) are present because the solve runs inside :meth:`Options.active`.
 """
 from __future__ import annotations
@@ -108,4 +108,13 @@ def deferred_interrupts() -> Iterator[None]:
                 signal.raise_signal(signum)
 
 
-__all__ = ["Options", "deferred_interrupts"]
+def snes_reason_name(reason: int) -> str:
+    """The ``PETSc.SNES.ConvergedReason`` name of ``reason`` (e.g. ``"DIVERGED_MAX_IT"``)."""
+    R = PETSc.SNES.ConvergedReason
+    for name in dir(R):
+        if not name.startswith("_") and name != "ITERATING" and getattr(R, name) == reason:
+            return name
+    return str(reason)
+
+
+__all__ = ["Options", "deferred_interrupts", "snes_reason_name"]
