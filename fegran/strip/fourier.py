@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Optional, Sequence, Tuple
 
 import numpy as np
@@ -67,11 +68,16 @@ def cheb01(n: int) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
 
     Returns ``(x, D1, D2, w)``: first- and second-derivative matrices
     (Trefethen's ``cheb`` with the negative-sum trick, mapped to [0, 1]) and
-    the Clenshaw-Curtis weights of ``∫_0^1``.
+    the Clenshaw-Curtis weights of ``∫_0^1``; read-only arrays, made once per ``n``.
     """
     n = int(n)
     if n < 4:
         raise ParameterError("n_x", n, ">= 4")
+    return _cheb01(n)
+
+
+@lru_cache(maxsize=8)
+def _cheb01(n: int) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     j = np.arange(n + 1)
     t = np.cos(np.pi * j / n)
     c = np.ones(n + 1)
@@ -98,7 +104,10 @@ def cheb01(n: int) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         for k in range(1, (n - 1) // 2 + 1):
             v -= 2.0 * np.cos(2 * k * theta[ii]) / (4 * k * k - 1)
     w[ii] = 2.0 * v / n
-    return (1.0 - t) / 2.0, D1, D2, 0.5 * w
+    out = ((1.0 - t) / 2.0, D1, D2, 0.5 * w)
+    for a in out:
+        a.setflags(write=False)
+    return out
 
 
 _GL16 = np.polynomial.legendre.leggauss(16)
@@ -308,8 +317,9 @@ class FourierGalerkin:
         Phi = np.zeros((self.nx1, self.N + 1))
         Phi[:, 0] = self.crs.psi(zx)
         z = np.repeat(zx[:, None], self.M, axis=1)
-        # solve the n = 0 block alone (a 1-mode, 1-point copy of the same system)
-        sub = FourierGalerkin(self.L, self.f, self.crs, n_modes=0, n_x=self.nx1 - 1, n_theta=1)
+        # solve the n = 0 block alone (a 1-mode, 1-point copy of the same system; itself if it is one)
+        sub = self if (self.N, self.M) == (0, 1) else FourierGalerkin(self.L, self.f, self.crs, n_modes=0,
+                                                                       n_x=self.nx1 - 1, n_theta=1)
         P0, lam, _, z0, its, res = sub._newton(Phi[:, :1].copy(), lam, 0.0, z[:, :1].copy(), None)
         Phi[:, 0] = P0[:, 0]
         z = np.repeat(z0, self.M, axis=1)

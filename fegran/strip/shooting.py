@@ -73,17 +73,27 @@ class StripState:
                 "int_Q": self.int_Q, "lam": self.lam, "f_max": self.f_max, "method": self.method}
 
 
+def _sqrt(t: float) -> float:
+    """``math.sqrt`` with numpy's NaN below zero (trial steps of the integrator below z = 1)."""
+    return math.sqrt(t) if t >= 0.0 else math.nan
+
+
 def _integrate(crs: CRSet, L: float, z0: float, dense: bool = False):
     """Integrate ``z' = w/F(z), w' = L Q(z), m' = 1/z`` from x = 0 (w = F z' = psi')."""
 
     def rhs(x, y):
-        z, w, m = y
-        with np.errstate(invalid="ignore"):   # trial steps below z = 1 give NaN and are rejected
-            _, F, Q, _ = crs.formulas(z, np.sqrt)
-        return [w / F, L * Q, 1.0 / z]
+        # Python floats: the same IEEE arithmetic as numpy scalars at a quarter of the cost
+        z, w = float(y[0]), float(y[1])
+        try:
+            _, F, Q, _ = crs.formulas(z, _sqrt)
+            return [w / F, L * Q, 1.0 / z]
+        except ZeroDivisionError:             # numpy's inf: a trial step the integrator rejects
+            return [math.nan] * 3
 
-    sol = solve_ivp(rhs, (0.0, 1.0), [z0, 0.0, 0.0], method="DOP853", rtol=RTOL, atol=ATOL,
-                    dense_output=dense)
+    # trial steps below z = 1 give NaN and are rejected
+    with np.errstate(invalid="ignore"):
+        sol = solve_ivp(rhs, (0.0, 1.0), [z0, 0.0, 0.0], method="DOP853", rtol=RTOL, atol=ATOL,
+                        dense_output=dense)
     if sol.status != 0 or not np.all(np.isfinite(sol.y[:, -1])):
         raise RuntimeError(f"strip integration failed at z0 = {z0!r}: {sol.message}")
     return sol

@@ -172,12 +172,13 @@ class StabilitySolver:
         self._min_diag_B = float(np.min(self.B.getDiagonal().array))
         self.A = dolfinx.fem.petsc.create_matrix(self.a)
         self.i0 = dof_at(V, 0.0)
+        self._x_dofs = V.tabulate_dof_coordinates()[:, 0].copy()
 
     def _set_state(self, state: StripState) -> None:
         if isinstance(state, FEStripState) and state.z_h.function_space == self.V:
             self.Z.x.array[:] = state.z_h.x.array
-        else:
-            self.Z.interpolate(lambda x: state.Z_at(x[0]))
+        else:                           # Lagrange interpolation: the values at the dof coordinates
+            self.Z.x.array[:] = state.Z_at(self._x_dofs)
 
     def solve(self, state: StripState, nev: int = 3, tol: float = 1e-12) -> StabilityResult:
         """The ``nev`` smallest eigenvalues and the lowest mode (normalised ``Y(0) = 1``)."""
