@@ -7,7 +7,7 @@ from scipy.integrate import trapezoid
 
 from fegran.constitutive.relations import get_crs
 from fegran.base.errors import ParameterError
-from fegran.strip.shooting import check_f, f_max, shoot
+from fegran.strip.shooting import MassTable, check_f, f_max, shoot
 from fegran.strip.fe import errors_against, solve_strip_fe
 
 # docs/model.md, "Reference values with these CRs" (independent shooting, tolerances 1e-11)
@@ -111,3 +111,27 @@ def test_fe_state_evaluates_the_fe_function():
     # between nodes the P2 function is used, not a linear interpolation of its nodes
     np.testing.assert_allclose(s.Z_at(x), ref.Z_at(x), rtol=2e-5)
     assert math.isclose(s.Z_at(np.array([1.0]))[0], s.z1, rel_tol=1e-14)
+
+
+@pytest.mark.parametrize("name", ["grossman", "jr"])
+def test_shooting_continued_in_f_finds_the_root_from_scratch(name):
+    """shoot(table=...) over a scan of (0, f_max) and a cluster of nearby f (as Brent's method asks for):
+    the z0 of the search from scratch, to the round-off of the masses, in a fraction of the integrations."""
+    crs = get_crs(name)
+    L = crs.convert_L(1e5)
+    fm = f_max(L, crs)
+    fs = np.concatenate([fm * np.geomspace(1e-4, 0.999, 14), 0.4 * fm * (1 + np.array([0, 1e-3, -1e-6, 1e-9]))])
+    table = MassTable(L, crs)
+    from_scratch = 0
+    x = np.linspace(0.0, 1.0, 11)
+    for f in fs:
+        fresh = MassTable(L, crs)              # empty: Brent's method on the whole bracket of z0, as shoot(L, f)
+        ref = shoot(L, f, crs, table=fresh)
+        from_scratch += fresh.integrations
+        st = shoot(L, f, crs, table=table)
+        assert st.z0 == pytest.approx(ref.z0, rel=1e-12), f
+        assert st.z1 == pytest.approx(ref.z1, rel=1e-11) and st.int_Q == pytest.approx(ref.int_Q, rel=1e-11)
+        assert np.allclose(st.Z_at(x), ref.Z_at(x), rtol=1e-11, atol=0)
+    assert from_scratch >= 12 * len(fs) and table.integrations <= from_scratch / 2.5
+    with pytest.raises(ValueError, match="mass table is for L"):
+        shoot(2 * L, 0.5 * f_max(2 * L, crs), crs, table=table)

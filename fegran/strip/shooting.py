@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Optional
+from typing import Optional, Tuple
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -127,23 +127,127 @@ def check_f(L: float, f: float, crs: CRSet) -> float:
     return f
 
 
-def shoot(L: float, f: float, crs: Optional[CRSet] = None, n_out: int = 401) -> StripState:
-    """The strip state by shooting on ``z0 = Z(0)`` (see module docstring)."""
+class MassTable:
+    """The masses ``∫ 1/Z dx`` already integrated at one ``L``: ``u = log(z0 - 1) -> mass``.
+
+    Continuation in ``f`` for :func:`shoot`: a root search given a table starts
+    from the masses integrated before at this ``L`` (inverse interpolation through
+    the nearest ones, :meth:`root`) and adds its own, so a sweep over ``f`` at
+    fixed ``L`` costs 2 to 4 integrations per state instead of ~16.  The root is
+    the one the search from scratch finds (the same integrations), to the
+    round-off of the masses: ``z0 - 1`` agrees to ~1e-12 relative.
+    """
+
+    #: a mass within this relative distance of f is at the round-off of the integrations (measured:
+    #: a few 1e-15 where the mass is flat in u, near f_max, where Brent's xtol in u is below it); its u is a root
+    MASS_RTOL = 1e-14
+
+    def __init__(self, L: float, crs: Optional[CRSet] = None):
+        self.crs = crs or get_crs()
+        self.L = require_positive("L", L)
+        self.zmin = _z0_min(self.crs)
+        self.masses: dict = {}
+        self.integrations = 0                 #: integrations done (the cost)
+
+    def mass(self, u: float) -> float:
+        m = self.masses.get(u)
+        if m is None:
+            m = self.masses[u] = _mass(self.crs, self.L, max(1.0 + math.exp(u), self.zmin))
+            self.integrations += 1
+        return m
+
+    def _bracket(self, f: float, lo: float, hi: float) -> Tuple[float, float]:
+        """The tightest tabulated ``(u_a, u_b)`` with ``mass(u_a) > f > mass(u_b)`` (the mass decreases with u)."""
+        above = [u for u, m in self.masses.items() if m > f]
+        below = [u for u, m in self.masses.items() if m < f]
+        return max(above, default=lo), min(below, default=hi)
+
+    def _predict(self, f: float) -> Optional[Tuple[float, float]]:
+        """``(u1, du)``: the tabulated ``u1`` whose mass is nearest to ``f`` and the correction to the root.
+
+        Inverse interpolation of ``u(s)``, ``s = log(mass/(f_max - mass))``
+        (nearly linear both where the strip is dilute, ``Z ~ 1/f``, and where
+        ``Z(0) -> 1``, ``f_max - f ~ (z0 - 1)^p``) through ``u1`` and the next nearest masses, each one
+        at least ``1e-9`` apart in ``u`` so that round-off in the masses does not
+        spoil the slope: quadratic through three points, linear through two.
+        """
+        fm = f_max(self.L, self.crs)
+        lf = math.log(f / (fm - f))
+        near = sorted((abs(math.log(m / (fm - m)) - lf), u, math.log(m / (fm - m)))
+                      for u, m in self.masses.items() if 0.0 < m < fm)
+        if not near:
+            return None
+        pts = [near[0][1:]]
+        # the other nodes spread on the scale of the step to take (a tight cluster of masses
+        # gives a good slope but no curvature), else merely distinct
+        for spread in (0.25 * near[0][0], 0.0):
+            for _, u, lm in near[1:]:
+                if all(abs(u - v) > 1e-9 * max(1.0, abs(v)) and abs(lm - w) > spread for v, w in pts):
+                    pts.append((u, lm))
+                    if len(pts) == 3:
+                        break
+            if len(pts) == 3:
+                break
+        if len(pts) < 2:
+            return None
+        (u1, l1), (u2, l2) = pts[:2]
+        d12 = (u2 - u1) / (l2 - l1)
+        du = (lf - l1) * d12
+        if len(pts) == 3:                      # Newton form of the quadratic through the three
+            u3, l3 = pts[2]
+            d123 = ((u3 - u2) / (l3 - l2) - d12) / (l3 - l1)
+            du += (lf - l1) * (lf - l2) * d123
+        return u1, du
+
+    def root(self, f: float, lo: float, hi: float, xtol: float = 1e-14, rtol: float = 4 * np.finfo(float).eps,
+             steps: int = 6) -> float:
+        """``u`` with ``mass(u) = f`` in ``(lo, hi)`` (``mass(lo) > f > mass(hi)``), to ``xtol + rtol |u|``.
+
+        Up to ``steps`` interpolation steps from the tabulated masses
+        (:meth:`_predict`); a tabulated ``u`` whose correction is below the
+        tolerance, or whose mass is ``f`` to :attr:`MASS_RTOL`, is the root.
+        Then (rarely) Brent's method on the tightest bracket.
+        """
+        g = lambda u: self.mass(u) - f  # noqa: E731
+        for _ in range(steps):
+            p = self._predict(f)
+            if p is None:
+                break
+            u1, du = p
+            if abs(du) <= xtol + rtol * abs(u1) or abs(self.masses[u1] - f) <= self.MASS_RTOL * f:
+                return u1
+            a, b = self._bracket(f, lo, hi)
+            if not a < u1 + du < b:
+                break
+            if abs(g(u1 + du)) <= self.MASS_RTOL * f:
+                return u1 + du
+        a, b = self._bracket(f, lo, hi)
+        return brentq(g, a, b, xtol=xtol, rtol=rtol, maxiter=200)
+
+
+def shoot(L: float, f: float, crs: Optional[CRSet] = None, n_out: int = 401,
+          table: Optional[MassTable] = None) -> StripState:
+    """The strip state by shooting on ``z0 = Z(0)`` (see module docstring).
+
+    ``table``: a :class:`MassTable` of this ``L`` and CR set, to start the root
+    search from the masses integrated before at this ``L`` (continuation in
+    ``f``; default: from scratch, Brent's method on the whole bracket of ``z0``).
+    """
     crs = crs or get_crs()
     L = require_positive("L", L)
     f = check_f(L, f, crs)
-    zmin = _z0_min(crs)
+    if table is None:
+        table = MassTable(L, crs)
+    elif table.L != L or table.crs != crs:
+        raise ValueError(f"the mass table is for L = {table.L:g} ({table.crs.name}), not L = {L:g} ({crs.name})")
+    zmin = table.zmin
     fm = f_max(L, crs)
-
-    def g(u):
-        return _mass(crs, L, max(1.0 + math.exp(u), zmin)) - f
-
     # Grossman: F(1) = 0, so the bracket starts at z0 - 1 = 1e-12; JR: F(1) > 0, z0 = 1 is admissible
     u_lo = math.log(zmin - 1.0) if zmin > 1.0 else -40.0
     u_hi = _U_MAX
-    if g(u_hi) > 0:
-        raise ParameterError("f", f, f"> {f + g(u_hi):.3e} (Z(0) would exceed 1e8)")
-    u = brentq(g, u_lo, u_hi, xtol=1e-14, rtol=4 * np.finfo(float).eps, maxiter=200)
+    if not any(m < f for m in table.masses.values()) and table.mass(u_hi) > f:
+        raise ParameterError("f", f, f"> {table.mass(u_hi):.3e} (Z(0) would exceed 1e8)")
+    u = table.root(f, u_lo, u_hi)
     z0 = 1.0 + math.exp(u)
     sol = _integrate(crs, L, z0, dense=True)
     x = np.linspace(0.0, 1.0, n_out)
