@@ -11,7 +11,7 @@ from pngcheck import LINE_BLUE, assert_png
 from fegran.figures.base import marginal_curve_png
 from fegran.base.errors import ConvergenceError, ParameterError
 from fegran.strip.stability import (delta_c_crossings, instability_interval, marginal_curve, robin_beta, sigma_min,
-                              solve_stability)
+                              sigma_with_noise, solve_stability)
 from fegran.strip.shooting import shoot
 from fegran.strip.fe import solve_strip_fe
 
@@ -183,3 +183,24 @@ def test_bordered_newton_converges_where_the_z_block_is_singular():
     ai, aj, av = S._A.getValuesCSR()
     sv = scipy.linalg.svdvals(scipy.sparse.csr_matrix((av, aj, ai)).toarray())
     assert sv[-1] / sv[0] > 1e-6 and s_mid.newton_steps[-1] < 1e-11   # ... and regular inside
+
+
+@pytest.mark.parametrize("name,method", [("grossman", "fe"), ("grossman", "chebyshev"), ("grossman", "shooting"),
+                                         ("jr", "chebyshev")])
+def test_sweep_continues_the_strip_states_without_changing_sigma(name, method):
+    """sigma_min with a StripSweep (every strip state continued from the ones solved before at this L)
+    against sigma_min from scratch, on a scan and a cluster of nearby f as a root search asks for."""
+    from fegran.strip.shooting import f_max
+    from fegran.strip.sweep import StripSweep
+
+    crs = get_crs(name)
+    L = crs.convert_L(L_PAPER)
+    fm = f_max(L, crs)
+    sweep = StripSweep(L, crs)
+    for f in fm * np.array([0.9, 0.5, 0.05, 0.6, 0.6 * (1 + 1e-7)]):
+        s, noise = sigma_with_noise(L, f, crs, method, sweep=sweep)
+        ref = sigma_with_noise(L, f, crs, method)[0]
+        assert abs(s - ref) <= 1e-9 * abs(ref) + noise, (f, s, ref, noise)   # below the round-off floor
+        assert sigma_min(L, f, crs, method, sweep=sweep) == s             # remembered, not recomputed
+    with pytest.raises(ValueError, match="this sweep is for L"):
+        sigma_min(2 * L, 0.5 * f_max(2 * L, crs), crs, method, sweep=sweep)

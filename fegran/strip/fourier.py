@@ -298,12 +298,12 @@ class FourierGalerkin:
         raise ConvergenceError(f"Fourier-Galerkin Newton did not converge in {max_it} iterations", hist)
 
     # -- public -------------------------------------------------------------
-    def solve_strip(self, z_guess: Optional[np.ndarray] = None) -> FGSolution:
+    def solve_strip(self, z_guess: Optional[np.ndarray] = None, lam_guess: Optional[float] = None) -> FGSolution:
         """The strip state (all n >= 1 modes zero): Chebyshev collocation of (F20)-(F60) in 1D.
 
         The initial guess is the shooting solution (:func:`fegran.strip.shooting.shoot`)
-        unless ``z_guess`` (values at the nodes) is given; the converged answer
-        depends only on the collocation equations.
+        unless ``z_guess`` (values at the nodes) and ``lam_guess`` (default 1) are
+        given; the converged answer depends only on the collocation equations.
         """
         if self._strip is not None and z_guess is None:
             return self._strip
@@ -312,7 +312,7 @@ class FourierGalerkin:
             st = shoot(self.L, self.f, self.crs)
             z_guess, lam = st.Z_at(self.x), st.lam
         else:
-            lam = 1.0
+            lam = 1.0 if lam_guess is None else float(lam_guess)
         zx = np.asarray(z_guess, dtype=float)
         Phi = np.zeros((self.nx1, self.N + 1))
         Phi[:, 0] = self.crs.psi(zx)
@@ -328,19 +328,19 @@ class FourierGalerkin:
         self._strip = sol
         return sol
 
-    def linear_mode(self, n: int = 1) -> Tuple[float, np.ndarray]:
+    def linear_mode(self, n: int = 1, vector: bool = True) -> Tuple[float, Optional[np.ndarray]]:
         """Lowest eigenpair of the linearisation about the strip for cosine mode n.
 
         ``-phi'' + L Q_Psi phi = sigma phi`` with ``phi'(0) = 0`` and
         ``phi'(1) = L lam H_Psi(Z(1)) phi(1)`` (F130-F150), from the same
         collocation (boundary values eliminated).  Returns ``(sigma_min, Y)``
-        with ``Y(0) = 1``; ``k_c^2 = -sigma_min``.
+        with ``Y(0) = 1`` (``Y = None`` with ``vector=False``); ``k_c^2 = -sigma_min``.
         """
         s = self.solve_strip()
         z = s.z[:, 0]
         fl = self._fields(z)
         beta = self.L * s.lam * fl["H_psi"][-1]
-        return chebyshev_eigen(self.D1, self.D2, self.L * fl["Q_psi"], beta)
+        return chebyshev_eigen(self.D1, self.D2, self.L * fl["Q_psi"], beta, vector=vector)
 
     def solve_amplitude(self, a: float, guess: Optional[FGSolution] = None) -> FGSolution:
         """Steady state with ``phi_1(0) = a`` prescribed and ``k^2`` unknown (branch by amplitude)."""
@@ -377,11 +377,13 @@ class FourierGalerkin:
         return float(np.max(np.abs(self.crs.psi(sol.z) - psi_g)) / np.max(np.abs(psi_g)))
 
 
-def chebyshev_eigen(D1: np.ndarray, D2: np.ndarray, V: np.ndarray, beta: float) -> Tuple[float, np.ndarray]:
+def chebyshev_eigen(D1: np.ndarray, D2: np.ndarray, V: np.ndarray, beta: float,
+                    vector: bool = True) -> Tuple[float, Optional[np.ndarray]]:
     """Lowest eigenpair of ``-u'' + V u = sigma u``, ``u'(0) = 0``, ``u'(1) = beta u(1)``.
 
     Collocation with the two boundary values eliminated through the boundary
-    rows; returns ``(sigma_min, u)`` with ``u(0) = 1``.
+    rows; returns ``(sigma_min, u)`` with ``u(0) = 1``, or ``(sigma_min, None)``
+    with ``vector=False`` (eigenvalues only, cheaper).
     """
     n = D1.shape[0] - 1
     I = np.arange(1, n)
@@ -390,11 +392,13 @@ def chebyshev_eigen(D1: np.ndarray, D2: np.ndarray, V: np.ndarray, beta: float) 
     E = -np.linalg.solve(Bb, Bi)                     # [u_0, u_n] = E u_I
     A = -D2 + np.diag(V)
     AI = A[np.ix_(I, I)] + A[np.ix_(I, [0, n])] @ E
-    ev, vec = np.linalg.eig(AI)
+    ev, vec = np.linalg.eig(AI) if vector else (np.linalg.eigvals(AI), None)      # eigvals: 0.6x the cost
     real = np.abs(ev.imag) < 1e-8 * np.maximum(1.0, np.abs(ev.real))
     if not np.any(real):
         raise ConvergenceError("chebyshev_eigen: no real eigenvalue")
     idx = np.where(real)[0][np.argmin(ev.real[real])]
+    if not vector:
+        return float(ev.real[idx]), None
     uI = vec[:, idx].real
     ub = E @ uI
     u = np.concatenate([[ub[0]], uI, [ub[1]]])

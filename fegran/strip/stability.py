@@ -69,6 +69,7 @@ from fegran.base.errors import ConvergenceError, ParameterError, require_positiv
 from fegran.strip.fourier import N_X_DEFAULT, FourierGalerkin
 from fegran.strip.shooting import StripState, check_f, f_max, shoot
 from fegran.strip.fe import FEStripState, dof_at, strip_discretisation
+from fegran.strip.sweep import StripSweep
 
 log = logging.getLogger("fegran")
 
@@ -305,13 +306,17 @@ def _sigma_shooting(L: float, f: float, crs: CRSet, state: Optional[StripState] 
     return sigma, 3.0 * rtol * max(1.0, abs(sigma))
 
 
-def _sigma_chebyshev(L: float, f: float, crs: CRSet, n_x: int = N_X_DEFAULT) -> Tuple[float, float]:
+def _sigma_chebyshev(L: float, f: float, crs: CRSet, n_x: int = N_X_DEFAULT,
+                     fg: Optional[FourierGalerkin] = None) -> Tuple[float, float]:
     """Smallest eigenvalue of (F130)-(F150) by Chebyshev collocation (:mod:`fegran.strip.fourier`); ``(sigma, noise)``.
 
-    The round-off floor is estimated as for the FE solver: ``0.01 eps max|D2|``.
+    ``fg``: the one-mode collocation at ``(L, f)`` (default: a new one, its strip
+    solved from the shooting state).  The round-off floor is estimated as for
+    the FE solver: ``0.01 eps max|D2|``.
     """
-    fg = FourierGalerkin(L, f, crs, n_modes=0, n_x=int(n_x), n_theta=1)
-    sigma = float(fg.linear_mode()[0])
+    if fg is None:
+        fg = FourierGalerkin(L, f, crs, n_modes=0, n_x=int(n_x), n_theta=1)
+    sigma = float(fg.linear_mode(vector=False)[0])
     return sigma, 0.01 * np.finfo(float).eps * float(np.max(np.abs(fg.D2)))
 
 
@@ -331,7 +336,8 @@ def _check_method(method: str, opts: dict) -> None:
 
 
 def sigma_with_noise(L: float, f: float, crs: Optional[CRSet] = None, method: str = "fe",
-                     state: Optional[StripState] = None, **opts) -> Tuple[float, float]:
+                     state: Optional[StripState] = None, sweep: Optional[StripSweep] = None,
+                     **opts) -> Tuple[float, float]:
     """``(sigma_min, noise)``: the smallest eigenvalue and its round-off floor (``|sigma| < noise``: no sign).
 
     The one entry point of the three independent methods (see the module
@@ -340,18 +346,33 @@ def sigma_with_noise(L: float, f: float, crs: Optional[CRSet] = None, method: st
     * ``"fe"``: dolfinx FE + SLEPc (:func:`solve_stability`; options ``cells``, ``degree``, ``grading``);
     * ``"chebyshev"``: Chebyshev collocation with the boundary values eliminated (option ``n_x``);
     * ``"shooting"``: Pruefer angle of the initial-value problem, root in sigma (option ``rtol``).
+
+    ``sweep``: a :class:`~fegran.strip.sweep.StripSweep` of this ``L``: the strip
+    state is continued from the ones it holds (instead of solved from scratch)
+    and the result is remembered there.
     """
     crs = crs or get_crs()
     _check_method(method, opts)
     L = require_positive("L", L)
     f = check_f(L, f, crs)
+    if method == "chebyshev" and state is not None:
+        raise TypeError("method 'chebyshev' computes its own strip state (state must be None)")
+    if sweep is not None and state is None:
+        sweep.check(L, crs)
+        return sweep.sigma(f, method, opts, lambda: _sigma_of(L, f, crs, method, None, sweep, opts))
+    return _sigma_of(L, f, crs, method, state, None, opts)
+
+
+def _sigma_of(L: float, f: float, crs: CRSet, method: str, state: Optional[StripState],
+              sweep: Optional[StripSweep], opts: dict) -> Tuple[float, float]:
+    if sweep is not None and method != "chebyshev":
+        state = sweep.shoot(f)
     if method == "fe":
         r = solve_stability(L, f, crs, state=state, nev=1, **opts)
         sigma, noise = r.sigma_min, r.sigma_noise
     elif method == "chebyshev":
-        if state is not None:
-            raise TypeError("method 'chebyshev' computes its own strip state (state must be None)")
-        sigma, noise = _sigma_chebyshev(L, f, crs, **opts)
+        fg = sweep.collocation(f, opts.get("n_x", N_X_DEFAULT)) if sweep is not None else None
+        sigma, noise = _sigma_chebyshev(L, f, crs, fg=fg, **opts)
     else:
         sigma, noise = _sigma_shooting(L, f, crs, state=state, **opts)
     if not math.isfinite(sigma):
@@ -360,15 +381,16 @@ def sigma_with_noise(L: float, f: float, crs: Optional[CRSet] = None, method: st
 
 
 def sigma_min(L: float, f: float, crs: Optional[CRSet] = None, method: str = "fe",
-              state: Optional[StripState] = None, **opts) -> float:
+              state: Optional[StripState] = None, sweep: Optional[StripSweep] = None, **opts) -> float:
     """``sigma_min(f)`` of (F130)-(F150) by ``method`` = ``"fe"`` (default), ``"chebyshev"`` or ``"shooting"``.
 
     ``state``: the strip state to linearise about (``fe`` and ``shooting``;
-    default :func:`~fegran.strip.shooting.shoot`).  Always a finite float; raises
+    default :func:`~fegran.strip.shooting.shoot`); ``sweep``: as in
+    :func:`sigma_with_noise`.  Always a finite float; raises
     :class:`ParameterError` for bad input and :class:`ConvergenceError` when
     the method fails.
     """
-    return sigma_with_noise(L, f, crs, method=method, state=state, **opts)[0]
+    return sigma_with_noise(L, f, crs, method=method, state=state, sweep=sweep, **opts)[0]
 
 
 @dataclass
@@ -397,7 +419,8 @@ def _scan_grid(fm: float, n: int) -> np.ndarray:
 
 
 def instability_interval(L: float, crs: Optional[CRSet] = None, n_scan: int = 24, xtol: float = 1e-12,
-                         method: str = "fe", **opts) -> Optional[Tuple[float, float]]:
+                         method: str = "fe", sweep: Optional[StripSweep] = None,
+                         **opts) -> Optional[Tuple[float, float]]:
     """The interval ``(f1, f2)`` of area fractions where ``sigma_min(f) < 0`` at this ``L``.
 
     Where the signs change: ``sigma_min -> 2`` or so as ``f -> f_max`` (the
@@ -421,22 +444,23 @@ def instability_interval(L: float, crs: Optional[CRSet] = None, n_scan: int = 24
 
     Raises :class:`ConvergenceError` if the walk reaches the end of the scan
     (``f1`` below ``1e-4 f_max``, where ``sigma_min`` is at round-off level)
-    or if a second, separate unstable interval is found.
+    or if a second, separate unstable interval is found.  ``sweep``: continue
+    the strip states (:func:`sigma_with_noise`).
     """
     crs = crs or get_crs()
     _check_method(method, opts)
     L = require_positive("L", L)
     fm = f_max(L, crs)
     fs = _scan_grid(fm, n_scan)
-    res = np.array([sigma_with_noise(L, fi, crs, method, **opts) for fi in fs])
+    res = np.array([sigma_with_noise(L, fi, crs, method, sweep=sweep, **opts) for fi in fs])
     sm, noise = res[:, 0], res[:, 1]
     if not np.any(sm < -noise):
         i = int(np.argmin(sm))
         a_, b_ = fs[max(i - 1, 0)], fs[min(i + 1, len(fs) - 1)]
-        opt = minimize_scalar(lambda x: sigma_min(L, x, crs, method, **opts), bounds=(a_, b_), method="bounded",
-                              options={"xatol": 1e-6 * fm})
+        opt = minimize_scalar(lambda x: sigma_min(L, x, crs, method, sweep=sweep, **opts), bounds=(a_, b_),
+                              method="bounded", options={"xatol": 1e-6 * fm})
         f_opt = float(opt.x)
-        s_opt, n_opt = sigma_with_noise(L, f_opt, crs, method, **opts)
+        s_opt, n_opt = sigma_with_noise(L, f_opt, crs, method, sweep=sweep, **opts)
         if not s_opt < -n_opt:
             return None
         order = np.argsort(np.append(fs, f_opt))
@@ -461,7 +485,7 @@ def instability_interval(L: float, crs: Optional[CRSet] = None, n_scan: int = 24
         log.warning("f1 at L = %g (%s): sigma_min = %.2e at the lower bracket f = %.3g is at the "
                     "round-off floor %.1e; f1 is resolved only roughly", L, crs.name, sm[lo - 1],
                     fs[lo - 1], noise[lo - 1])
-    g = lambda x: sigma_min(L, x, crs, method, **opts)  # noqa: E731
+    g = lambda x: sigma_min(L, x, crs, method, sweep=sweep, **opts)  # noqa: E731
     f1 = brentq(g, fs[lo - 1], fs[lo], xtol=xtol, rtol=1e-12)
     f2 = brentq(g, fs[hi], fs[hi + 1], xtol=xtol, rtol=1e-12)
     return float(f1), float(f2)
@@ -469,26 +493,27 @@ def instability_interval(L: float, crs: Optional[CRSet] = None, n_scan: int = 24
 
 def marginal_curve(L: float, crs: Optional[CRSet] = None, n: int = 40,
                    interval: Optional[Tuple[float, float]] = None, n_scan: int = 24, method: str = "fe",
-                   **opts) -> MarginalCurve:
+                   sweep: Optional[StripSweep] = None, **opts) -> MarginalCurve:
     """``Delta_c(f) = pi/k_c(f)`` at ``n`` points inside the instability interval (Fig. 1).
 
     The points are Chebyshev-clustered toward ``f1`` and ``f2``, where
     ``Delta_c`` diverges like ``|f - f_{1,2}|^{-1/2}``.  ``interval`` skips the
     search of :func:`instability_interval` (``n_scan``: its grid); ``method``
-    and ``opts``: as in :func:`sigma_min` (FE mesh options ``cells``, ``degree``, ``grading``).  An empty curve (``f1 = f2 = None``)
+    and ``opts``: as in :func:`sigma_min` (FE mesh options ``cells``, ``degree``, ``grading``), ``sweep`` too.  An empty curve (``f1 = f2 = None``)
     means the strip state is stable for every f at this L.
     """
     crs = crs or get_crs()
     L = require_positive("L", L)
     fm = f_max(L, crs)
-    iv = interval if interval is not None else instability_interval(L, crs, n_scan=n_scan, method=method, **opts)
+    iv = interval if interval is not None else instability_interval(L, crs, n_scan=n_scan, method=method,
+                                                                     sweep=sweep, **opts)
     if iv is None:
         e = np.array([])
         return MarginalCurve(L=L, crs=crs, f1=None, f2=None, f=e, delta_c=e, sigma_min=e, f_max=fm)
     f1, f2 = iv
     s = 0.5 * (1.0 - np.cos(np.pi * (np.arange(n) + 0.5) / n))
     fs = f1 + (f2 - f1) * s
-    sm = np.array([sigma_min(L, fi, crs, method, **opts) for fi in fs])
+    sm = np.array([sigma_min(L, fi, crs, method, sweep=sweep, **opts) for fi in fs])
     with np.errstate(invalid="ignore", divide="ignore"):
         dc = np.where(sm < 0, np.pi / np.sqrt(np.abs(sm)), np.nan)
     return MarginalCurve(L=L, crs=crs, f1=f1, f2=f2, f=fs, delta_c=dc, sigma_min=sm, f_max=fm)
@@ -496,13 +521,14 @@ def marginal_curve(L: float, crs: Optional[CRSet] = None, n: int = 40,
 
 def delta_c_crossings(L: float, target: float, crs: Optional[CRSet] = None,
                       curve: Optional[MarginalCurve] = None, method: str = "fe",
-                      interval: Optional[Tuple[float, float]] = None, **opts) -> List[float]:
+                      interval: Optional[Tuple[float, float]] = None, sweep: Optional[StripSweep] = None,
+                      **opts) -> List[float]:
     """The matched ``f*``: area fractions where ``Delta_c(f) = target``, one on each side of the curve's minimum.
 
     fegran's one f* finder (``fegran wnl-curve`` with ``method="chebyshev"``,
     ``fegran reproduce`` with ``"fe"``).  ``curve``: a :func:`marginal_curve`
     computed with the same ``method`` and ``opts`` (default: computed here, on
-    ``interval`` if given).
+    ``interval`` if given); ``sweep``: as in :func:`sigma_min`.
 
     ``Delta_c = target`` is ``sigma_min(f) = -(pi/target)^2``; Brent's method on
     each monotone side of the sampled curve.  Used for the matched point ``f*``
@@ -512,11 +538,12 @@ def delta_c_crossings(L: float, target: float, crs: Optional[CRSet] = None,
     crs = crs or get_crs()
     _check_method(method, opts)
     target = require_positive("target", target)
-    curve = curve if curve is not None else marginal_curve(L, crs, interval=interval, method=method, **opts)
+    curve = curve if curve is not None else marginal_curve(L, crs, interval=interval, method=method, sweep=sweep,
+                                                           **opts)
     if not len(curve.f):
         return []
     s_t = -(math.pi / float(target)) ** 2
-    g = lambda x: sigma_min(L, x, crs, method, **opts) - s_t  # noqa: E731
+    g = lambda x: sigma_min(L, x, crs, method, sweep=sweep, **opts) - s_t  # noqa: E731
     i = int(np.nanargmin(curve.delta_c))
     if curve.delta_c[i] > target:
         return []

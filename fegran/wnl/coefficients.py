@@ -60,6 +60,7 @@ from fegran.base.errors import ConvergenceError, ParameterError, require_positiv
 from fegran.strip.fourier import N_X_DEFAULT, FourierGalerkin, chebyshev_eigen, fit_bifurcation
 from fegran.strip.stability import instability_interval, sigma_min
 from fegran.strip.shooting import check_f, shoot
+from fegran.strip.sweep import StripSweep
 
 RTOL = 1e-12
 ATOL = 1e-15
@@ -116,7 +117,7 @@ def _stable_error(L, f, crs, sigma):
 # ---------------------------------------------------------------------------
 
 
-def _wnl_ivp(L: float, f: float, crs: CRSet) -> WNLResult:
+def _wnl_ivp(L: float, f: float, crs: CRSet, sweep: Optional[StripSweep] = None) -> WNLResult:
     """Route (a): (W7) by Pruefer shooting, then (W8)-(W16) from one initial-value integration.
 
     ``phi_0 = p_0 + c_0 w_0`` (W8) with ``c_0`` from the mass condition (W10)
@@ -125,7 +126,7 @@ def _wnl_ivp(L: float, f: float, crs: CRSet) -> WNLResult:
     second fundamental solution ``Y_1`` (F380).
     """
     t0 = time.perf_counter()
-    st = shoot(L, f, crs)
+    st = sweep.shoot(f) if sweep is not None else shoot(L, f, crs)
     sigma = sigma_min(L, f, crs, method="shooting", state=st, rtol=RTOL)
     if sigma >= 0:
         raise _stable_error(L, f, crs, sigma)
@@ -182,7 +183,8 @@ def _wnl_ivp(L: float, f: float, crs: CRSet) -> WNLResult:
 # ---------------------------------------------------------------------------
 
 
-def _wnl_chebyshev(L: float, f: float, crs: CRSet, n_x: int = N_X_DEFAULT) -> WNLResult:
+def _wnl_chebyshev(L: float, f: float, crs: CRSet, n_x: int = N_X_DEFAULT,
+                   sweep: Optional[StripSweep] = None) -> WNLResult:
     """Route (b): collocation of (W7)-(W14) as boundary-value problems.
 
     ``(phi_0, mu2)`` from one bordered system: (W8) at the interior nodes,
@@ -191,7 +193,7 @@ def _wnl_chebyshev(L: float, f: float, crs: CRSet, n_x: int = N_X_DEFAULT) -> WN
     (W14): ``l^T M = 0`` for the singular collocation matrix ``M`` at ``k_c``.
     """
     t0 = time.perf_counter()
-    fg = FourierGalerkin(L, f, crs, n_modes=0, n_x=n_x, n_theta=1)
+    fg = sweep.collocation(f, n_x) if sweep is not None else FourierGalerkin(L, f, crs, n_modes=0, n_x=n_x, n_theta=1)
     strip = fg.solve_strip()
     x, D1, D2, wq = fg.x, fg.D1, fg.D2, fg.w
     n = x.size - 1
@@ -263,19 +265,23 @@ def _wnl_chebyshev(L: float, f: float, crs: CRSet, n_x: int = N_X_DEFAULT) -> WN
 
 
 def wnl_coefficients(L: float, f: float, crs: Optional[CRSet] = None, method: str = "ivp",
-                     n_x: int = N_X_DEFAULT) -> WNLResult:
+                     n_x: int = N_X_DEFAULT, sweep: Optional[StripSweep] = None) -> WNLResult:
     """C, B, k_c, Delta_c, f_1 and the bifurcation type at (L, f) (``L`` is the set's own coefficient).
 
     ``method="ivp"`` (route a) or ``"chebyshev"`` (route b, ``n_x`` intervals).
+    ``sweep``: a :class:`~fegran.strip.sweep.StripSweep` of this ``L``, to continue
+    the strip state from the ones it holds (default: from scratch).
     Raises :class:`ParameterError` outside the instability interval.
     """
     crs = crs or get_crs()
     L = require_positive("L", L)
     f = check_f(L, f, crs)
+    if sweep is not None:
+        sweep.check(L, crs)
     if method == "ivp":
-        return _wnl_ivp(L, f, crs)
+        return _wnl_ivp(L, f, crs, sweep)
     if method == "chebyshev":
-        return _wnl_chebyshev(L, f, crs, n_x)
+        return _wnl_chebyshev(L, f, crs, n_x, sweep)
     raise ParameterError("method", method, "'ivp' or 'chebyshev'")
 
 
@@ -302,19 +308,19 @@ class WNLCurve:
         return d
 
 
-def _B(L, f, crs, method, n_x) -> float:
-    return wnl_coefficients(L, f, crs, method, n_x).B
+def _B(L, f, crs, method, n_x, sweep=None) -> float:
+    return wnl_coefficients(L, f, crs, method, n_x, sweep).B
 
 
 def B_curve(L: float, crs: Optional[CRSet] = None, n: int = 41, method: str = "chebyshev",
             n_x: int = N_X_DEFAULT, interval: Optional[Tuple[float, float]] = None,
-            margin: float = 1e-3) -> WNLCurve:
+            margin: float = 1e-3, sweep: Optional[StripSweep] = None) -> WNLCurve:
     """B(f) on ``n`` points strictly inside the instability interval, its zeros and the sub/supercritical intervals.
 
     The samples cluster toward both ends (cosine spacing); the end points
     ``f_1, f_2`` themselves (k_c = 0) are excluded by a relative ``margin``.  Zeros of B are located by Brent's method between sign changes
     of the sampled curve (so an even number of zeros between two samples is
-    missed; increase ``n`` to refine).
+    missed; increase ``n`` to refine).  ``sweep``: as in :func:`wnl_coefficients`.
     """
     t0 = time.perf_counter()
     crs = crs or get_crs()
@@ -323,12 +329,12 @@ def B_curve(L: float, crs: Optional[CRSet] = None, n: int = 41, method: str = "c
     # Chebyshev-like spacing: B and Delta_c vary fastest near the ends (k_c -> 0)
     s = np.linspace(0.0, 1.0, int(n))
     fs = f_lo + span * (margin + (1.0 - 2.0 * margin) * 0.5 * (1.0 - np.cos(np.pi * s)))
-    res = [wnl_coefficients(L, fi, crs, method, n_x) for fi in fs]
+    res = [wnl_coefficients(L, fi, crs, method, n_x, sweep) for fi in fs]
     B = np.array([r.B for r in res])
     zeros = []
     for i in range(fs.size - 1):
         if np.sign(B[i]) != np.sign(B[i + 1]):
-            zeros.append(float(brentq(lambda ff: _B(L, ff, crs, method, n_x), fs[i], fs[i + 1], xtol=1e-10)))
+            zeros.append(float(brentq(lambda ff: _B(L, ff, crs, method, n_x, sweep), fs[i], fs[i + 1], xtol=1e-10)))
     edges = [f_lo] + zeros + [f_hi]
     sup, sub = [], []
     for a, b in zip(edges[:-1], edges[1:]):
