@@ -15,6 +15,7 @@ import sys
 
 import pytest
 
+from fegran.base.errors import ParameterError
 from pngcheck import assert_png
 from conftest import json_failure
 
@@ -105,6 +106,52 @@ def test_against_independent_methods(small):
                 assert sig(fr) == pytest.approx(-(math.pi / float(lvl)) ** 2, rel=1e-6)
 
 
+def _boundaries(rec):
+    """Every boundary of a point record by name: f_max, f1, f2, the B zeros, the ends of the super- and
+    subcritical intervals and the Delta_c roots."""
+    out = {"f_max": rec["f_max"], "f1": rec["f1"], "f2": rec["f2"]}
+    out.update({f"B zero {i}": z for i, z in enumerate(rec["B_zeros"])})
+    for kind in ("supercritical", "subcritical"):
+        out.update({f"{kind} {i}{end}": x for i, iv in enumerate(rec[kind]) for end, x in zip("ab", iv)})
+    for lvl, roots in rec["delta_c"].items():
+        out.update({f"Delta_c = {lvl} root {i}": x for i, x in enumerate(roots or [])})
+    return out
+
+
+def _largest_relative_difference(new, old):
+    a, b = _boundaries(new), _boundaries(old)
+    assert a.keys() == b.keys(), (sorted(a), sorted(b))
+    assert all((a[k] is None) == (b[k] is None) for k in a)
+    return max((abs(a[k] - b[k]) / abs(b[k]), k) for k in a if b[k] is not None)
+
+
+def test_continued_strip_states_against_scratch(small):
+    """The diagram's route (every strip state at an L continued in f from the ones solved before there)
+    against the route from scratch (every state a new shooting search, every collocation Newton started
+    from it): every boundary within 1e-6 relative (f1, the sign change of a sigma near its round-off
+    floor, moves most)."""
+    from fegran.wnl.phase import PhaseSettings, phase_point
+
+    _, res = small
+    assert res["settings"]["strip_start"] == "continued"
+    scratch = PhaseSettings(L_min=1250.0, L_max=12500.0, nL=2, nf=8, levels=(1.28, 3.0), strip_start="scratch")
+    for p in res["points"]:
+        rel, name = _largest_relative_difference(p, phase_point(p["L"], scratch))
+        assert rel <= 1e-6, (p["L"], name, rel)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("crs,Ls", [("grossman", (1e2, 1e4, 1e6)), ("jr", (1e3, 1e5))])
+def test_continued_against_scratch_on_default_settings(crs, Ls):
+    """As above with the default nf and levels, across the default L range, both CR sets."""
+    from fegran.wnl.phase import PhaseSettings, phase_point
+
+    new, old = PhaseSettings(crs=crs), PhaseSettings(crs=crs, strip_start="scratch")
+    for L in Ls:
+        rel, name = _largest_relative_difference(phase_point(L, new), phase_point(L, old))
+        assert rel <= 1e-6, (crs, L, name, rel)
+
+
 @pytest.mark.mpi
 def test_serial_equals_two_ranks(small, tmp_path):
     _, res = small
@@ -140,6 +187,9 @@ def test_cache_resumes(small, tmp_path):
 
     a, b = PhaseSettings(nf=10), PhaseSettings(nf=12)
     assert a.point_key(1250.0) != b.point_key(1250.0) and a.point_key(1250.0) == PhaseSettings(nf=10).point_key(1250.0)
+    assert PhaseSettings(nf=10, strip_start="scratch").point_key(1250.0) != a.point_key(1250.0)
+    with pytest.raises(ParameterError, match="strip-start must be"):
+        PhaseSettings(strip_start="guess")
 
 
 @pytest.mark.parametrize("bad, name", [(["--nL", "1"], "nL"), (["--L-min", "-5"], "L-min"), (["--L-max", "10"], "L-max"),

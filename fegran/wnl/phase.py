@@ -50,6 +50,7 @@ from fegran.base.jsonutil import jsonable, write_json_atomic
 from fegran.constitutive.relations import A_GROSSMAN, CRSet, get_crs
 from fegran.strip.shooting import f_max
 from fegran.strip.stability import MarginalCurve, delta_c_crossings, instability_interval
+from fegran.strip.sweep import StripSweep
 from fegran.wnl.coefficients import B_curve
 
 log = logging.getLogger("fegran.wnl")
@@ -63,6 +64,7 @@ _SIGMA_OF_WNL = {"chebyshev": "chebyshev", "ivp": "shooting"}
 #: bump when the content of a point record changes (invalidates old caches)
 FORMAT = 1
 REGIONS = ("infeasible", "stable", "supercritical", "subcritical")
+STRIP_STARTS = ("continued", "scratch")
 
 
 @dataclass(frozen=True)
@@ -78,6 +80,9 @@ class PhaseSettings:
     levels: Tuple[float, ...] = LEVELS
     sigma_method: str = "fe"              #: the instability interval
     wnl_method: str = "chebyshev"         #: B and the Delta_c roots
+    #: the strip states at one L: "continued" in f from the ones solved before there
+    #: (:class:`fegran.strip.sweep.StripSweep`), or each from "scratch" (the check)
+    strip_start: str = "continued"
 
     def __post_init__(self):
         check = [("L-min", self.L_min, self.L_min > 0 and math.isfinite(self.L_min), "> 0 (finite)"),
@@ -88,7 +93,8 @@ class PhaseSettings:
                  ("nf", self.nf, isinstance(self.nf, int) and 8 <= self.nf <= 400, "an integer in [8, 400]"),
                  ("sigma-method", self.sigma_method, self.sigma_method in ("fe", "chebyshev", "shooting"),
                   "'fe', 'chebyshev' or 'shooting'"),
-                 ("wnl-method", self.wnl_method, self.wnl_method in _SIGMA_OF_WNL, "'chebyshev' or 'ivp'")]
+                 ("wnl-method", self.wnl_method, self.wnl_method in _SIGMA_OF_WNL, "'chebyshev' or 'ivp'"),
+                 ("strip-start", self.strip_start, self.strip_start in STRIP_STARTS, "'continued' or 'scratch'")]
         for name, value, ok, allowed in check:
             if not ok:
                 raise ParameterError(name, value, allowed)
@@ -111,7 +117,7 @@ class PhaseSettings:
         """The cache key of the record at ``L_paper``: a hash of what that record depends on."""
         dep = {"format": FORMAT, "crs": self.crs, "a": repr(float(self.a)), "L": repr(float(L_paper)),
                "nf": self.nf, "levels": [repr(x) for x in self.levels], "sigma_method": self.sigma_method,
-               "wnl_method": self.wnl_method}
+               "wnl_method": self.wnl_method, "strip_start": self.strip_start}
         return hashlib.sha256(json.dumps(dep, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -131,9 +137,12 @@ def phase_point(L_paper: float, s: PhaseSettings) -> dict:
     rec = {"L": float(L_paper), "L_scaled": float(L), "f_max": fm, "f1": None, "f2": None,
            "supercritical": [], "subcritical": [], "B_zeros": [], "delta_c_min": None, "f_delta_c_min": None,
            "delta_c": {f"{x:g}": None for x in s.levels}}
-    iv = instability_interval(L, crs, n_scan=s.nf, method=s.sigma_method)
+    # one sweep for the interval scan, the B samples and the Delta_c roots: every strip state
+    # is continued from the ones solved before at this L
+    sweep = StripSweep(L, crs) if s.strip_start == "continued" else None
+    iv = instability_interval(L, crs, n_scan=s.nf, method=s.sigma_method, sweep=sweep)
     if iv is not None:
-        cur = B_curve(L, crs, n=s.nf, method=s.wnl_method, interval=iv)
+        cur = B_curve(L, crs, n=s.nf, method=s.wnl_method, interval=iv, sweep=sweep)
         sm = -(math.pi / cur.delta_c) ** 2
         mc = MarginalCurve(L=L, crs=crs, f1=iv[0], f2=iv[1], f=cur.f, delta_c=cur.delta_c, sigma_min=sm, f_max=fm)
         i = int(np.argmin(cur.delta_c))
@@ -141,7 +150,7 @@ def phase_point(L_paper: float, s: PhaseSettings) -> dict:
                    subcritical=[list(t) for t in cur.subcritical], B_zeros=list(cur.zeros),
                    delta_c_min=float(cur.delta_c[i]), f_delta_c_min=float(cur.f[i]))
         for x in s.levels:
-            roots = delta_c_crossings(L, x, crs, curve=mc, method=_SIGMA_OF_WNL[s.wnl_method])
+            roots = delta_c_crossings(L, x, crs, curve=mc, method=_SIGMA_OF_WNL[s.wnl_method], sweep=sweep)
             if len(roots) == 2:
                 rec["delta_c"][f"{x:g}"] = roots
             elif roots:             # the level is crossed on one side only within the samples
