@@ -106,20 +106,11 @@ def test_against_independent_methods(small):
                 assert sig(fr) == pytest.approx(-(math.pi / float(lvl)) ** 2, rel=1e-6)
 
 
-def _boundaries(rec):
-    """Every boundary of a point record by name: f_max, f1, f2, the B zeros, the ends of the super- and
-    subcritical intervals and the Delta_c roots."""
-    out = {"f_max": rec["f_max"], "f1": rec["f1"], "f2": rec["f2"]}
-    out.update({f"B zero {i}": z for i, z in enumerate(rec["B_zeros"])})
-    for kind in ("supercritical", "subcritical"):
-        out.update({f"{kind} {i}{end}": x for i, iv in enumerate(rec[kind]) for end, x in zip("ab", iv)})
-    for lvl, roots in rec["delta_c"].items():
-        out.update({f"Delta_c = {lvl} root {i}": x for i, x in enumerate(roots or [])})
-    return out
-
-
 def _largest_relative_difference(new, old):
-    a, b = _boundaries(new), _boundaries(old)
+    """The largest relative difference of a boundary between two records of the same L (the same boundaries)."""
+    from fegran.wnl.phase import boundaries
+
+    a, b = boundaries(new), boundaries(old)
     assert a.keys() == b.keys(), (sorted(a), sorted(b))
     assert all((a[k] is None) == (b[k] is None) for k in a)
     return max((abs(a[k] - b[k]) / abs(b[k]), k) for k in a if b[k] is not None)

@@ -23,7 +23,11 @@ Methods (measured cost of one ``(L, f)`` point on this machine, ``docs/phase.md`
 the interval by FE + SLEPc (robust up to ``f_max`` at every ``L``; the
 Chebyshev strip Newton fails close to ``f_max`` at ``L >= 1e5``), ``B`` and the
 ``Delta_c`` roots by Chebyshev collocation (route (b), the cheapest; route (a)
-``"ivp"`` is the independent check in ``tests/test_phase.py``).
+``"ivp"`` is the independent check in ``tests/test_phase.py``).  All the strip
+states of one ``L`` come from one :class:`~fegran.strip.sweep.StripSweep`: each
+is continued in ``f`` from the ones solved before at that ``L`` (a few ODE
+integrations instead of a shooting search from scratch; ``strip_start="scratch"``
+is the route from scratch, the check).
 
 Parallel and resumable (:func:`compute_diagram`): the points (one per ``L``)
 are taken by the ranks of a communicator as they become free, each rank computes its share
@@ -157,6 +161,18 @@ def phase_point(L_paper: float, s: PhaseSettings) -> dict:
                 log.warning("Delta_c = %g at L = %g: one crossing only (%s)", x, L_paper, roots)
     rec["seconds"] = time.perf_counter() - t0
     return jsonable(rec)
+
+
+def boundaries(rec: dict) -> Dict[str, Optional[float]]:
+    """Every boundary of a point record by name: ``f_max``, ``f1``, ``f2``, the ``B`` zeros, the ends of
+    the super- and subcritical intervals and the ``Delta_c`` roots (to compare two records)."""
+    out = {"f_max": rec["f_max"], "f1": rec["f1"], "f2": rec["f2"]}
+    out.update({f"B zero {i}": z for i, z in enumerate(rec["B_zeros"])})
+    for kind in ("supercritical", "subcritical"):
+        out.update({f"{kind} {i}{end}": x for i, iv in enumerate(rec[kind]) for end, x in zip("ab", iv)})
+    for lvl, roots in rec["delta_c"].items():
+        out.update({f"Delta_c = {lvl} root {i}": x for i, x in enumerate(roots or [])})
+    return out
 
 
 def region(rec: dict, f: float) -> str:
@@ -298,4 +314,5 @@ def compute_diagram(s: PhaseSettings, cache_dir: Optional[Path] = None, comm=Non
                    cached=n_cached, delta_c_contours=contours)
 
 
-__all__ = ["PhaseSettings", "Diagram", "phase_point", "compute_diagram", "region", "REGIONS", "LEVELS"]
+__all__ = ["PhaseSettings", "Diagram", "phase_point", "compute_diagram", "region", "boundaries", "REGIONS",
+           "LEVELS", "STRIP_STARTS"]
